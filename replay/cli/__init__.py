@@ -1,0 +1,52 @@
+"""The ``replay`` command line. Thin: parse, call the library, print (DESIGN 10).
+
+Each command lives in its own module with a ``register(app)`` function.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import typer
+
+from replay import __version__
+from replay.cli.common import setup_logging
+
+app = typer.Typer(
+    name="replay",
+    help="Replay robot person-following recordings through trackers; inspect, score, annotate.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"replay {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                 help="Print the version and exit."),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Log more to stderr."),
+) -> None:
+    setup_logging(verbose)
+
+
+for _name in COMMAND_MODULES:
+    try:
+        _mod = importlib.import_module(f"replay.cli.{_name}")
+    except ModuleNotFoundError as _err:  # a command module not written yet
+        if _err.name != f"replay.cli.{_name}":
+            raise
+        continue
+    _mod.register(app)
+
+
+def main() -> None:
+    app()
