@@ -18,7 +18,8 @@ def atomic_path(target: str | Path, *, suffix: str | None = None) -> Iterator[Pa
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=suffix if suffix is not None else ".tmp",
+        prefix=f".{target.name}.",
+        suffix=suffix if suffix is not None else ".tmp",
         dir=target.parent,
     )
     os.close(fd)

@@ -220,8 +220,11 @@ class ReplayConfig:
 def to_dict(obj: Any) -> Any:
     """A config as plain TOML/JSON-able data (enums as values, None kept)."""
     if isinstance(obj, ReplayConfig):
-        out: dict[str, Any] = {"seed": obj.seed, "frames": to_dict(obj.frames),
-                               "scoring": to_dict(obj.scoring)}
+        out: dict[str, Any] = {
+            "seed": obj.seed,
+            "frames": to_dict(obj.frames),
+            "scoring": to_dict(obj.scoring),
+        }
         for name, cfg in obj.trackers.items():
             out[name] = to_dict(cfg)
         return out
@@ -264,9 +267,9 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
-        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
-            if type(None) in args:
-                return None
+        is_none = value is None or (isinstance(value, str) and value.lower() in ("none", "null"))
+        if is_none and type(None) in args:
+            return None
         errors = []
         for arg in args:
             if arg is type(None):
@@ -316,7 +319,9 @@ def replay_config_from_dict(data: Mapping[str, Any], *, where: str = "config") -
         trackers[name] = from_dict(cls, data.pop(name, {}), where=f"{where}.{name}")
     if data:
         valid = ["seed", "frames", "scoring", *TRACKER_CONFIGS]
-        raise ConfigError(f"{where}: unknown section {sorted(data)[0]!r} (valid: {', '.join(valid)})")
+        raise ConfigError(
+            f"{where}: unknown section {sorted(data)[0]!r} (valid: {', '.join(valid)})"
+        )
     return ReplayConfig(frames, scoring, types.MappingProxyType(trackers), seed)
 
 

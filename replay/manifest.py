@@ -1,4 +1,7 @@
-"""Provenance: recording hashes and the manifest every output carries (recording, config, version, seed)."""
+"""Provenance: recording hashes and the manifest every output carries.
+
+A manifest names the recording hash, the config, the replay version and the seed.
+"""
 
 from __future__ import annotations
 
@@ -12,8 +15,15 @@ from replay import __version__
 from replay.errors import SourceError
 
 DEPENDENCIES = (
-    "rosbags", "mcap", "mcap-ros2-support", "rerun-sdk", "opencv-python-headless", "numpy",
-    "pyarrow", "pandas", "typer",
+    "rosbags",
+    "mcap",
+    "mcap-ros2-support",
+    "rerun-sdk",
+    "opencv-python-headless",
+    "numpy",
+    "pyarrow",
+    "pandas",
+    "typer",
 )
 
 _CHUNK = 1 << 20

@@ -1,4 +1,4 @@
-"""Sensor geometry: where the laser and camera sit on the base, and the camera projection (DESIGN 3, 5.3).
+"""Sensor geometry: the laser and camera poses on the base, and the projection (DESIGN 3, 5.3).
 
 Conventions: base_footprint and sensor body frames are x forward, y left, z up. The camera
 *optical* frame is z forward, x right, y down, as in ROS (REP 103).
@@ -41,7 +41,9 @@ class Transform:
 
     def compose(self, child: Transform) -> Transform:
         """``self * child``: the child's transform expressed in self's parent frame."""
-        return Transform(self.rotation @ child.rotation, self.rotation @ child.translation + self.translation)
+        return Transform(
+            self.rotation @ child.rotation, self.rotation @ child.translation + self.translation
+        )
 
     @property
     def yaw_rad(self) -> float:
@@ -64,7 +66,14 @@ class Transform:
     @staticmethod
     def from_rpy(xyz: Any, rpy: Any) -> Transform:
         r, p, y = (float(v) for v in rpy)
-        cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+        cr, sr, cp, sp, cy, sy = (
+            math.cos(r),
+            math.sin(r),
+            math.cos(p),
+            math.sin(p),
+            math.cos(y),
+            math.sin(y),
+        )
         rot = np.array(
             [
                 [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -180,9 +189,11 @@ def rig_from_mapping(doc: dict[str, Any], *, source: str, origin: str | Path = "
         width, height = int(cam["width"]), int(cam["height"])
         if "fx" in cam:
             K = np.array(
-                [[float(cam["fx"]), 0.0, float(cam.get("cx", width / 2))],
-                 [0.0, float(cam.get("fy", cam["fx"])), float(cam.get("cy", height / 2))],
-                 [0.0, 0.0, 1.0]]
+                [
+                    [float(cam["fx"]), 0.0, float(cam.get("cx", width / 2))],
+                    [0.0, float(cam.get("fy", cam["fx"])), float(cam.get("cy", height / 2))],
+                    [0.0, 0.0, 1.0],
+                ]
             )
             model = CameraModel(width, height, K)
         else:
@@ -194,7 +205,10 @@ def rig_from_mapping(doc: dict[str, Any], *, source: str, origin: str | Path = "
     if width <= 0 or height <= 0:
         raise ConfigError("camera width and height must be positive", path=origin)
     return Rig(
-        laser_tf, cam_tf, model, source,
+        laser_tf,
+        cam_tf,
+        model,
+        source,
         laser_frame=str(laser.get("frame_id", "base_laser_link")),
         camera_frame=str(cam.get("frame_id", "usb_cam_optical_frame")),
     )

@@ -31,7 +31,9 @@ class Scan:
     @functools.cached_property
     def angles(self) -> FloatArray:
         """Bearing of every beam in radians (laser frame, +x forward, +y left)."""
-        return self.angle_min + self.angle_increment * np.arange(self.ranges_m.size, dtype=np.float64)
+        return self.angle_min + self.angle_increment * np.arange(
+            self.ranges_m.size, dtype=np.float64
+        )
 
     @functools.cached_property
     def points_xy(self) -> FloatArray:

@@ -1,4 +1,4 @@
-"""Shared fixtures. Tests synthesise their inputs; real recordings are read when ../shared exists."""
+"""Shared fixtures. Tests synthesise inputs; real recordings are read when ../shared exists."""
 
 from __future__ import annotations
 

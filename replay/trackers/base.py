@@ -1,4 +1,4 @@
-"""The tracker protocol, the TrackStep every tracker returns, and the registry by name (DESIGN 5.4, 6).
+"""The tracker protocol, the TrackStep every tracker returns, and the registry (DESIGN 5.4, 6).
 
 Tracker cores are pure: no Rerun, no file I/O, no printing. Sinks consume TrackSteps.
 """
@@ -133,7 +133,9 @@ def create(name: str) -> Tracker:
     try:
         factory = _REGISTRY[name]
     except KeyError as err:
-        raise ConfigError(f"unknown tracker {name!r} (known: {', '.join(sorted(_REGISTRY))})") from err
+        raise ConfigError(
+            f"unknown tracker {name!r} (known: {', '.join(sorted(_REGISTRY))})"
+        ) from err
     return factory()
 
 
