@@ -29,7 +29,7 @@ Choices the paper and DESIGN leave open, fixed here:
   perfect, and :func:`mu` leaves it out with a note.
 * **Both truth and annotations**: truth decides truth frames; every place where they disagree is
   listed in :attr:`RunScore.disagreements` (an annotated span whose frames truth classes
-  otherwise, and a truth false-positive episode no annotation covers).
+  otherwise, and a truth false-positive episode that no annotation touches).
 
 mu (paper Eq. 5) over N runs of one tracker and group: ``0.5 * (1 + sum(l)/sum(L) - N_f/N)``.
 """
@@ -229,9 +229,10 @@ def _apply_annotations(
                 "truth": str(values[int(np.argmax(counts))]),
                 "frames": len(wrong), "frames_in_span": int(m.sum()),
             })
-    # Truth false-positive episodes that no false_positive annotation covers.
+    # Truth false-positive episodes that no annotation touches.
+    any_mark = marks["false_positive"] | marks["lost"] | marks["ok"]
     for a, b in _runs(cls == FALSE_POSITIVE):
-        if not marks["false_positive"][a:b + 1].any():
+        if not any_mark[a:b + 1].any():
             disagreements.append({
                 "t_ns": int(stamps[a]), "t_end_ns": int(stamps[b]), "annotation_id": None,
                 "annotation": None, "truth": FALSE_POSITIVE, "frames": b - a + 1,
