@@ -1,0 +1,349 @@
+"""Scoring a corpus: find run folders (or replay recordings), score every tracker's table, group.
+
+This is the library behind ``replay score`` and ``replay report``. Stored tables are always
+scored again from their parquet (so a changed rule or new annotations apply), with the scoring
+config the run recorded in ``summary.json`` (``manifest.config.scoring``) unless one is given.
+
+Groups (``group_by``):
+
+* ``speed``: the target's walking speed. From ``summary.json`` ``recording.scenario`` when present
+  (``speed_mps``, ``speed`` or ``target.speed_mps``), else a ``v<speed>`` token of the recording
+  name (``paper_trousers_v0.5_s003``, ``01_paper_trousers_v0.5``), else the measured mean target
+  speed rounded to 0.1 m/s, else ``unknown``.
+* ``clothing``: ``recording.scenario.clothing``, else a clothing word in the name (``trousers``,
+  ``skirt``, ``dress``, ``pants``), else ``unknown``.
+* ``scenario``: ``recording.scenario.name``, else the name without a leading index (``01_``) and
+  a trailing seed (``_s003``).
+* none: one group, ``all``.
+
+The JSON of ``replay score --json`` (schema ``replay.score/1``)::
+
+    {
+      "schema": "replay.score/1",
+      "group_by": "speed",                        # or null
+      "groups": {                                  # per tracker, per group: paper Eq. 5
+        "mil": {"0.5": {"N": 4, "N_f": 2, "sum_l_m": 101.2, "sum_L_m": 152.0, "mu": 0.58,
+                         "unscored": 0, "note": "", "mean_speed_mps": 0.5,
+                         "mean_robot_m": 24.1, "mean_l_m": 25.3}}
+      },
+      "runs": [                                    # one row per recording and tracker
+        {"recording": "paper_trousers_v0.5_s003", "run_dir": "...", "recording_path": "...",
+         "tracker": "mil", "group": "0.5", "speed": "0.5", "clothing": "trousers",
+         "scenario": "paper_trousers_v0.5", "scored": true, "source": "truth", "note": "",
+         "ended_by": "false_positive", "end_stamp_ns": 1, "end_s": 12.3, "l_m": 6.1,
+         "L_m": 38.0, "robot_m": 5.9, "fp": 1, "duration_s": 76.0, "target_speed_mps": 0.5,
+         "disagreements": 0, ...the continuous metrics of DESIGN 7.2...}
+      ],
+      "disagreements": [                           # truth vs annotations, each place
+        {"recording": "...", "tracker": "mil", "t_s": 12.3, "t_end_s": 14.0,
+         "annotation_id": "3f2a9c1b7d4e", "annotation": "false_positive", "truth": "correct",
+         "frames": 17, "t_ns": 1, "t_end_ns": 2, "frames_in_span": 18}
+      ]
+    }
+
+NaN is written as null. Unscored runs (no truth, no annotations) have ``scored: false`` and null
+paper values and are left out of their group's mu (counted in ``unscored``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from replay.annotations import load_annotations
+from replay.config import ReplayConfig, ScoringConfig, from_dict
+from replay.errors import ConfigError, OutputError
+from replay.scoring import _jsonable, effective_classes, mu, score_run
+
+log = logging.getLogger("replay.corpus")
+
+SCHEMA = "replay.score/1"
+GROUP_BYS = ("speed", "clothing", "scenario")
+CLOTHING_WORDS = ("trousers", "skirt", "dress", "pants")
+RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
+#: Columns kept per frame for the report's plots.
+FRAME_COLUMNS = ("stamp_ns", "frame_class", "error_m", "odom_x_m", "odom_y_m", "truth_x_m",
+                 "truth_y_m", "robot_x_m", "robot_y_m")
+
+
+@dataclass(frozen=True, eq=False)
+class RunFolder:
+    """A stored run: ``runs/<recording>/`` with ``<tracker>.parquet`` and ``summary.json``."""
+
+    path: Path
+    summary: Mapping[str, Any]
+    tables: Mapping[str, Path]
+
+    @property
+    def name(self) -> str:
+        """The recording's name: the run folder is ``runs/<recording name>/``."""
+        return self.path.name
+
+    @property
+    def recording_path(self) -> Path | None:
+        rec = self.summary.get("recording", {}).get("path")
+        return Path(rec) if rec else None
+
+
+@dataclass(frozen=True, eq=False)
+class CorpusScore:
+    """Rows per recording and tracker, Eq. 5 per tracker and group, and every disagreement."""
+
+    group_by: str | None
+    runs: list[dict[str, Any]]
+    groups: dict[str, dict[str, dict[str, Any]]]
+    disagreements: list[dict[str, Any]]
+    #: Per tracker, the per-frame columns of FRAME_COLUMNS over all runs (only when asked).
+    frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return _jsonable({"schema": SCHEMA, "group_by": self.group_by, "groups": self.groups,
+                          "runs": self.runs, "disagreements": self.disagreements})
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+
+
+# --------------------------------------------------------------------------- finding runs
+
+
+def _load_folder(folder: Path) -> RunFolder:
+    summary: dict[str, Any] = {}
+    sp = folder / "summary.json"
+    if sp.is_file():
+        try:
+            summary = json.loads(sp.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise OutputError(f"unreadable summary.json ({err})", path=sp) from err
+        if not isinstance(summary, dict):
+            raise OutputError("summary.json is not an object", path=sp)
+    tables = {p.stem: p for p in sorted(folder.glob("*.parquet"))}
+    return RunFolder(folder, summary, tables)
+
+
+def find_runs(path: Path) -> list[RunFolder]:
+    """Run folders at or under ``path`` (a ``runs/<recording>/`` folder or a ``runs/`` tree)."""
+    path = Path(path)
+    if not path.is_dir():
+        return []
+    if (path / "summary.json").is_file() or any(path.glob("*.parquet")):
+        return [_load_folder(path)]
+    folders = sorted({p.parent for p in path.rglob("*.parquet")}
+                     | {p.parent for p in path.rglob("summary.json")})
+    return [_load_folder(f) for f in folders]
+
+
+def is_recording(path: Path) -> bool:
+    """A bag file, a bare .db3/.mcap, or a ROS 2 bag folder."""
+    p = Path(path)
+    if p.is_file():
+        return p.suffix.lower() in RECORDING_SUFFIXES
+    if p.is_dir():
+        return (p / "metadata.yaml").is_file() or any(
+            f.suffix.lower() in RECORDING_SUFFIXES for f in p.iterdir() if f.is_file())
+    return False
+
+
+def resolve_runs(paths: Sequence[Path], trackers: Sequence[str], *,
+                 replay_cfg: ReplayConfig | None = None,
+                 runs_root: Path | None = None) -> list[RunFolder]:
+    """Run folders for ``paths``; a recording is replayed first (``replay.runner.run_replay``)."""
+    out: list[RunFolder] = []
+    for raw in paths:
+        p = Path(raw)
+        if not p.exists():
+            raise OutputError("no such file or folder", path=p)
+        if is_recording(p):
+            from replay.runner import run_replay  # lazy: the runner pulls in trackers and sinks
+
+            cfg = replay_cfg or ReplayConfig()
+            result = run_replay(p, list(trackers) or ["alg1", "mil"], cfg, out_dir=runs_root)
+            out.append(_load_folder(Path(result.out_dir)))
+            continue
+        found = find_runs(p)
+        if not found:
+            raise OutputError("neither a recording nor a run folder (no summary.json or .parquet)",
+                              path=p)
+        out.extend(found)
+    return out
+
+
+# --------------------------------------------------------------------------- groups
+
+
+def _fmt_speed(v: float) -> str:
+    return f"{round(float(v), 2):g}"
+
+
+def _scenario_meta(summary: Mapping[str, Any]) -> Mapping[str, Any]:
+    sc = summary.get("recording", {}).get("scenario")
+    if isinstance(sc, Mapping):
+        return sc
+    return {"name": sc} if isinstance(sc, str) else {}
+
+
+def group_keys(name: str, summary: Mapping[str, Any],
+               measured_speed_mps: float | None = None) -> dict[str, str]:
+    """``speed``, ``clothing`` and ``scenario`` of a run (see the module docstring)."""
+    meta = _scenario_meta(summary)
+    speed: str | None = None
+    t = meta.get("target")
+    target: Mapping[str, Any] = t if isinstance(t, Mapping) else {}
+    for v in (meta.get("speed_mps"), meta.get("speed"), target.get("speed_mps")):
+        if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
+            speed = _fmt_speed(v)
+            break
+    if speed is None:
+        m = re.search(r"(?:^|[_\-.])v(\d+(?:\.\d+)?)(?=$|[_\-])", name)
+        if m:
+            speed = _fmt_speed(float(m.group(1)))
+    if speed is None and measured_speed_mps is not None and math.isfinite(measured_speed_mps):
+        speed = _fmt_speed(round(measured_speed_mps, 1))
+    clothing = meta.get("clothing") or target.get("clothing")
+    if not isinstance(clothing, str):
+        tokens = re.split(r"[_\-.]", name.lower())
+        clothing = next((w for w in CLOTHING_WORDS if w in tokens), None)
+    scenario = meta.get("name") if isinstance(meta.get("name"), str) else None
+    if not scenario:
+        scenario = re.sub(r"_s\d+$", "", re.sub(r"^\d+_", "", name)) or name
+    return {"speed": speed or "unknown", "clothing": clothing or "unknown", "scenario": scenario}
+
+
+# --------------------------------------------------------------------------- scoring
+
+
+def _scoring_cfg(summary: Mapping[str, Any], override: ScoringConfig | None) -> ScoringConfig:
+    if override is not None:
+        return override
+    data = summary.get("manifest", {}).get("config", {})
+    data = data.get("scoring") if isinstance(data, Mapping) else None
+    if isinstance(data, Mapping):
+        try:
+            return from_dict(ScoringConfig, data, where="summary.json scoring")
+        except ConfigError as err:
+            log.warning("%s; using the default scoring config", err)
+    return ScoringConfig()
+
+
+def _read_table(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several unrelated types for a bad file
+        raise OutputError(f"unreadable per-frame table ({type(err).__name__})", path=path) from err
+
+
+def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
+                 scoring: ScoringConfig | None = None, keep_frames: bool = False,
+                 ) -> list[tuple[dict[str, Any], list[dict[str, Any]], pd.DataFrame | None]]:
+    """Score each tracker's table of one run: ``(row, disagreements, frames)`` per tracker."""
+    cfg = _scoring_cfg(run.summary, scoring)
+    rec = run.recording_path
+    annotations = load_annotations(rec) if rec is not None else []
+    out = []
+    for tracker, table_path in run.tables.items():
+        if trackers and tracker not in trackers:
+            continue
+        df = _read_table(table_path)
+        missing = {"stamp_ns"} - set(df.columns)
+        if missing:
+            raise OutputError(f"missing column(s) {sorted(missing)}", path=table_path)
+        s = score_run(df, cfg, tracker=tracker, annotations=annotations)
+        stamps = df["stamp_ns"].to_numpy(dtype=np.int64)
+        start_ns = int(stamps.min()) if len(stamps) else 0
+        duration_s = float(stamps.max() - stamps.min()) / 1e9 if len(stamps) else 0.0
+        speed = (s.paper["L_m"] / duration_s
+                 if s.scored and "truth" in s.source and duration_s > 0 else None)
+        row: dict[str, Any] = {
+            "recording": run.name, "run_dir": str(run.path),
+            "recording_path": None if rec is None else str(rec), "tracker": tracker,
+            **group_keys(run.name, run.summary, speed),
+            "scored": s.scored, "source": s.source, "note": s.note, **s.paper,
+            "end_s": (None if s.paper["end_stamp_ns"] is None
+                      else (s.paper["end_stamp_ns"] - start_ns) / 1e9),
+            "duration_s": duration_s, "target_speed_mps": speed,
+            "disagreements": len(s.disagreements), **s.continuous,
+        }
+        dis = [{"recording": run.name, "tracker": tracker,
+                "t_s": (d["t_ns"] - start_ns) / 1e9,
+                "t_end_s": None if d["t_end_ns"] is None else (d["t_end_ns"] - start_ns) / 1e9,
+                **d} for d in s.disagreements]
+        frames = None
+        if keep_frames:
+            frames = pd.DataFrame({c: df[c] if c in df.columns else np.nan
+                                   for c in FRAME_COLUMNS})
+            frames["frame_class"] = effective_classes(df, cfg, tracker=tracker,
+                                                      annotations=annotations)
+            frames.insert(0, "recording", run.name)
+        out.append((row, dis, frames))
+    return out
+
+
+def aggregate(runs: Sequence[Mapping[str, Any]], group_by: str | None
+              ) -> dict[str, dict[str, dict[str, Any]]]:
+    """Eq. 5 per tracker and group, plus the Table 1 averages (speed, robot distance, l)."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    keyed: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in runs:
+        g = str(r.get(group_by, "unknown")) if group_by else "all"
+        keyed.setdefault((str(r["tracker"]), g), []).append(r)
+    for (tracker, g), rows in sorted(keyed.items(),
+                                     key=lambda kv: (kv[0][0], _group_sort(kv[0][1]))):
+        agg = mu(rows)
+        scored = [r for r in rows if r.get("scored")]
+        agg["mean_speed_mps"] = _mean(r.get("target_speed_mps") for r in scored)
+        agg["mean_robot_m"] = _mean(r.get("robot_m") for r in scored)
+        agg["mean_l_m"] = _mean(r.get("l_m") for r in scored)
+        agg["mean_L_m"] = _mean(r.get("L_m") for r in scored)
+        out.setdefault(tracker, {})[g] = agg
+    return out
+
+
+def _group_sort(g: str) -> tuple[int, float, str]:
+    try:
+        return (0, float(g), g)
+    except ValueError:
+        return (1, 0.0, g)
+
+
+def _mean(values: Any) -> float | None:
+    arr = np.asarray([v for v in values if v is not None], dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else None
+
+
+def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
+                 group_by: str | None = None, scoring: ScoringConfig | None = None,
+                 replay_cfg: ReplayConfig | None = None, runs_root: Path | None = None,
+                 keep_frames: bool = False,
+                 progress: Callable[[str], None] | None = None) -> CorpusScore:
+    """Score every run under ``paths`` (replaying recordings first) and group them."""
+    if group_by is not None and group_by not in GROUP_BYS:
+        raise ConfigError(f"unknown group {group_by!r} (known: {', '.join(GROUP_BYS)})")
+    folders = resolve_runs(paths, trackers, replay_cfg=replay_cfg, runs_root=runs_root)
+    rows: list[dict[str, Any]] = []
+    dis: list[dict[str, Any]] = []
+    frames: dict[str, list[pd.DataFrame]] = {}
+    for folder in folders:
+        if progress is not None:
+            progress(folder.name)
+        for row, d, f in score_folder(folder, trackers, scoring=scoring, keep_frames=keep_frames):
+            rows.append(row)
+            dis.extend(d)
+            if f is not None:
+                frames.setdefault(row["tracker"], []).append(f)
+    if not rows:
+        raise OutputError("no per-frame tables found" + (f" for {', '.join(trackers)}"
+                                                         if trackers else ""),
+                          path=", ".join(str(p) for p in paths))
+    rows.sort(key=lambda r: (r["tracker"], r["recording"]))
+    return CorpusScore(group_by, rows, aggregate(rows, group_by), dis,
+                       {t: pd.concat(v, ignore_index=True) for t, v in frames.items()})
