@@ -1,5 +1,23 @@
-"""Pure tracker cores: ``alg1`` (the paper's LRF + camera fusion) and ``mil`` (its baseline)."""
+"""Pure tracker cores: ``alg1`` (the paper's LRF + camera fusion) and ``mil`` (its baseline).
 
-from replay.trackers.base import Box, Event, Features, State, Tracker, TrackStep, create, names, register
+Importing this package registers both by name (``create("alg1")``). Nothing here imports Rerun
+or touches files.
+"""
 
-__all__ = ["Box", "Event", "Features", "State", "TrackStep", "Tracker", "create", "names", "register"]
+from replay.trackers import alg1 as alg1
+from replay.trackers import mil as mil
+from replay.trackers.base import (
+    Box,
+    Event,
+    Features,
+    State,
+    Tracker,
+    TrackStep,
+    create,
+    names,
+    register,
+)
+
+__all__ = [
+    "Box", "Event", "Features", "State", "TrackStep", "Tracker", "create", "names", "register",
+]
