@@ -1,0 +1,600 @@
+"""Pairing scans with images, poses and truth into Frames, streamed (DESIGN 3).
+
+One frame per scan. Its image is the image nearest in stamp within ``max_image_skew_ms``; its
+pose is odometry (or tf odom->base_footprint) interpolated at the scan stamp; its truth is the
+target (and the other people) interpolated at the scan stamp.
+
+Streaming: messages arrive in log-time order; a scan waits in a small buffer until every other
+stream has moved past its stamp (plus the image skew), or until the log time has moved
+``LOOKAHEAD_NS`` beyond it. Buffers are pruned behind the oldest waiting scan, so memory stays
+flat however long the recording is. Scans whose stamps go backwards are sorted within that
+window, so non-monotonic stamps do not break pairing.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replay import decode
+from replay.config import Clock, FramesConfig, TopicsConfig
+from replay.errors import DecodeError, ReplayError, RoleError
+from replay.rig import Rig, Transform, load_profile
+from replay.sources import Conn, Source, normalize_name, source_for
+from replay.types import CameraImage, FloatArray, Frame, Pose2D, Truth
+
+log = logging.getLogger("replay.frames")
+
+NS = 1_000_000_000
+#: How far (log time) the reader may run ahead of a waiting scan; bounds the buffers.
+LOOKAHEAD_NS = 2 * NS
+#: A pose or truth sample may be held this far outside its bracket, never extrapolated further.
+HOLD_NS = 200_000_000
+#: Samples further apart than this are not interpolated between.
+MAX_GAP_NS = 1 * NS
+#: How many tf_static messages are read for the rig.
+MAX_STATIC_MESSAGES = 200
+
+DEFAULT_PROFILE = "tiago-webcam"
+BASE_FRAMES = ("base_footprint", "base_link")
+ODOM_FRAME = "odom"
+
+#: Role -> accepted message types and the TIAGo / usb_cam names in order of preference.
+ROLE_TYPES: dict[str, frozenset[str]] = {
+    "scan": decode.SCAN_TYPES,
+    "image": decode.IMAGE_TYPES,
+    "camera_info": decode.CAMERA_INFO_TYPES,
+    "odom": decode.ODOM_TYPES,
+    "tf": decode.TF_TYPES,
+    "tf_static": decode.TF_TYPES,
+    "truth_target": decode.POSE_TYPES,
+    "truth_others": decode.POSE_ARRAY_TYPES,
+}
+PREFERRED: dict[str, tuple[str, ...]] = {
+    "scan": ("scan_raw", "scan"),
+    "image": ("usb_cam/image_raw/compressed", "usb_cam/image_raw", "xtion/rgb/image_raw"),
+    "camera_info": ("usb_cam/camera_info",),
+    "odom": ("mobile_base_controller/odom", "odom"),
+    "tf": ("tf",),
+    "tf_static": ("tf_static",),
+    "truth_target": ("ground_truth/target",),
+    "truth_others": ("ground_truth/others",),
+}
+ROLE_NAMES = tuple(ROLE_TYPES)
+
+
+@dataclass(frozen=True)
+class Roles:
+    """The topic playing each role, or None."""
+
+    scan: str | None = None
+    image: str | None = None
+    camera_info: str | None = None
+    odom: str | None = None
+    tf: str | None = None
+    tf_static: str | None = None
+    truth_target: str | None = None
+    truth_others: str | None = None
+
+    def as_dict(self) -> dict[str, str | None]:
+        return {name: getattr(self, name) for name in ROLE_NAMES}
+
+
+@dataclass(frozen=True, eq=False)
+class RecordingMeta:
+    """What a FrameStream knows about its recording before the first frame."""
+
+    path: Path
+    name: str  # file stem or folder name, used for runs/<name>/
+    format: str  # "ros1", "ros2-sqlite3", "ros2-mcap", "db3", "mcap-ros2", "mcap-ros1"
+    roles: Roles
+    rig: Rig
+    start_ns: int
+    end_ns: int
+    duration_s: float
+    scan_count: int
+
+
+# --------------------------------------------------------------------------- roles
+
+
+@dataclass(frozen=True)
+class RoleResult:
+    """Roles plus the problems found while choosing them (ambiguities, bad overrides)."""
+
+    roles: Roles
+    errors: dict[str, RoleError] = field(default_factory=dict)
+
+
+def topics_by_name(conns: Sequence[Conn]) -> dict[str, tuple[str, str]]:
+    """Normalised topic name -> (topic as recorded, message type)."""
+    out: dict[str, tuple[str, str]] = {}
+    for c in conns:
+        out.setdefault(c.name, (c.topic, c.msgtype))
+    return out
+
+
+def find_roles(conns: Sequence[Conn], overrides: TopicsConfig, *, path: Path | None = None
+               ) -> RoleResult:
+    """Choose a topic per role by message type, TIAGo names first; overrides win (DESIGN 3)."""
+    topics = topics_by_name(conns)
+    chosen: dict[str, str | None] = {}
+    errors: dict[str, RoleError] = {}
+    for role, types in ROLE_TYPES.items():
+        want = getattr(overrides, role)
+        if want:
+            hit = topics.get(normalize_name(want))
+            if hit is None:
+                errors[role] = RoleError(f"{role} topic {want} is not in the recording", path=path)
+            elif hit[1] not in types:
+                errors[role] = RoleError(f"{role} topic {want} has type {hit[1]}, expected "
+                                         f"{' or '.join(sorted(types))}", path=path)
+            chosen[role] = hit[0] if hit else None
+            continue
+        cands = sorted(name for name, (_, t) in topics.items() if t in types)
+        if role == "tf":
+            cands = [c for c in cands if c != "tf_static"]
+        elif role == "tf_static":
+            cands = [c for c in cands if c == "tf_static"]
+        pick = _pick(role, cands, chosen)
+        if pick is None and len(cands) > 1:
+            listed = ", ".join("/" + c for c in cands)
+            errors[role] = RoleError(f"ambiguous {role} topic: candidates {listed}; choose one "
+                                     f"with topics.{role}", path=path)
+        chosen[role] = topics[pick][0] if pick else None
+    return RoleResult(Roles(**chosen), errors)
+
+
+def _pick(role: str, cands: list[str], chosen: dict[str, str | None]) -> str | None:
+    if len(cands) == 1:
+        return cands[0]
+    for name in PREFERRED[role]:
+        if name in cands:
+            return name
+    if role == "camera_info" and chosen.get("image"):
+        # the camera_info beside the chosen image topic (same namespace)
+        image = normalize_name(chosen["image"] or "")
+        for c in cands:
+            if image.startswith(c.rsplit("/", 1)[0] + "/"):
+                return c
+    return None
+
+
+# --------------------------------------------------------------------------- rig
+
+
+def static_graph(edges: Sequence[decode.TfEdge]) -> dict[str, list[tuple[str, Transform]]]:
+    """Undirected graph of static transforms: frame -> [(neighbour, T neighbour->frame)]."""
+    graph: dict[str, list[tuple[str, Transform]]] = {}
+    for _, parent, child, tf in edges:
+        graph.setdefault(parent, []).append((child, tf))
+        inv_rot = tf.rotation.T
+        graph.setdefault(child, []).append((parent, Transform(inv_rot, -inv_rot @ tf.translation)))
+    return graph
+
+
+def lookup(graph: dict[str, list[tuple[str, Transform]]], base: str, target: str
+           ) -> Transform | None:
+    """Compose the chain of static transforms from ``base`` to ``target`` (target in base)."""
+    if base not in graph or target not in graph:
+        return None
+    seen = {base}
+    frontier: list[tuple[str, Transform]] = [(base, Transform())]
+    while frontier:
+        nxt: list[tuple[str, Transform]] = []
+        for frame, tf in frontier:
+            if frame == target:
+                return tf
+            for other, edge in graph.get(frame, ()):
+                if other not in seen:
+                    seen.add(other)
+                    nxt.append((other, tf.compose(edge)))
+        frontier = nxt
+    return None
+
+
+def build_rig(cfg: FramesConfig, *, static_edges: Sequence[decode.TfEdge],
+              camera: Any, laser_frame: str | None, camera_frame: str | None) -> Rig:
+    """tf_static + camera_info where the recording has them, the profile for the rest.
+
+    An explicit ``cfg.rig`` wins over the recording. ``Rig.source`` says what was used.
+    """
+    profile = load_profile(cfg.rig or DEFAULT_PROFILE)
+    if cfg.rig:
+        return profile
+    graph = static_graph(static_edges)
+    base = next((b for b in BASE_FRAMES if b in graph), BASE_FRAMES[0])
+    laser_tf = lookup(graph, base, laser_frame) if laser_frame else None
+    cam_tf = lookup(graph, base, camera_frame) if camera_frame else None
+    parts: list[str] = []
+    if laser_tf is not None or cam_tf is not None:
+        parts.append("tf_static")
+    if camera is not None:
+        parts.append("camera_info")
+    if laser_tf is None or cam_tf is None or camera is None:
+        parts.append(profile.source)
+    if parts == [profile.source]:
+        return profile
+    return Rig(
+        laser_in_base=laser_tf or profile.laser_in_base,
+        camera_in_base=cam_tf or profile.camera_in_base,
+        camera=camera or profile.camera,
+        source="+".join(parts),
+        laser_frame=laser_frame if laser_tf is not None and laser_frame else profile.laser_frame,
+        camera_frame=camera_frame if cam_tf is not None and camera_frame else profile.camera_frame,
+    )
+
+
+# --------------------------------------------------------------------------- interpolation
+
+
+class Track:
+    """A time-sorted buffer of samples with pruning; values are tuples or arrays."""
+
+    def __init__(self) -> None:
+        self.t: list[int] = []
+        self.v: list[Any] = []
+        self.latest = -(2**63)
+        self.ended = False
+
+    def add(self, t: int, value: Any) -> None:
+        if not self.t or t >= self.t[-1]:
+            self.t.append(t)
+            self.v.append(value)
+        else:
+            i = bisect.bisect_right(self.t, t)
+            self.t.insert(i, t)
+            self.v.insert(i, value)
+        self.latest = max(self.latest, t)
+
+    def prune(self, before: int) -> None:
+        """Drop samples older than ``before`` but keep the last one before it (a bracket)."""
+        i = bisect.bisect_left(self.t, before) - 1
+        if i > 0:
+            del self.t[:i]
+            del self.v[:i]
+
+    def bracket(self, t: int) -> tuple[int, int] | None:
+        """Indices (i, j) of the samples around ``t`` (i == j on an exact hit or a hold)."""
+        if not self.t:
+            return None
+        j = bisect.bisect_left(self.t, t)
+        if j < len(self.t) and self.t[j] == t:
+            return j, j
+        if j == 0:
+            return (0, 0) if self.t[0] - t <= HOLD_NS else None
+        if j == len(self.t):
+            return (j - 1, j - 1) if t - self.t[-1] <= HOLD_NS else None
+        if self.t[j] - self.t[j - 1] > MAX_GAP_NS:
+            return None
+        return j - 1, j
+
+    def nearest(self, t: int, within_ns: int) -> int | None:
+        if not self.t:
+            return None
+        j = bisect.bisect_left(self.t, t)
+        best = min((k for k in (j - 1, j) if 0 <= k < len(self.t)),
+                   key=lambda k: abs(self.t[k] - t))
+        return best if abs(self.t[best] - t) <= within_ns else None
+
+
+def _weight(track: Track, i: int, j: int, t: int) -> float:
+    return 0.0 if i == j else (t - track.t[i]) / (track.t[j] - track.t[i])
+
+
+def interp_pose(track: Track, t: int) -> Pose2D | None:
+    b = track.bracket(t)
+    if b is None:
+        return None
+    i, j = b
+    a, c = track.v[i], track.v[j]
+    w = _weight(track, i, j, t)
+    dyaw = math.atan2(math.sin(c.yaw_rad - a.yaw_rad), math.cos(c.yaw_rad - a.yaw_rad))
+    return Pose2D(a.x_m + w * (c.x_m - a.x_m), a.y_m + w * (c.y_m - a.y_m), a.yaw_rad + w * dyaw)
+
+
+def interp_xy(track: Track, t: int) -> tuple[float, float] | None:
+    b = track.bracket(t)
+    if b is None:
+        return None
+    i, j = b
+    w = _weight(track, i, j, t)
+    (x0, y0), (x1, y1) = track.v[i], track.v[j]
+    return x0 + w * (x1 - x0), y0 + w * (y1 - y0)
+
+
+def interp_others(track: Track, t: int) -> FloatArray | None:
+    """Others matched by index when the count is stable, else the nearest-in-time array."""
+    b = track.bracket(t)
+    if b is None:
+        return None
+    i, j = b
+    a, c = track.v[i], track.v[j]
+    if a.shape == c.shape:
+        out: FloatArray = a + _weight(track, i, j, t) * (c - a)
+        return out
+    return a if t - track.t[i] <= track.t[j] - t else c
+
+
+# --------------------------------------------------------------------------- the stream
+
+
+@dataclass
+class StreamStats:
+    """What the frame pass saw; ``replay info`` reports it."""
+
+    scans: int = 0
+    frames: int = 0
+    with_image: int = 0
+    nonmonotonic_scans: int = 0
+    undecodable: dict[str, int] = field(default_factory=dict)
+    undecodable_images: int = 0
+    skews_ms: list[float] = field(default_factory=list)  # only when collect_skews
+    clock_offsets_s: list[float] = field(default_factory=list)  # header - log, scans
+    collect: bool = False
+
+
+@dataclass
+class _Pending:
+    stamp: int
+    log_ns: int
+    scan: Any
+
+
+class FrameStream:
+    """Context manager and iterable of Frame; ``.meta`` is ready once opened."""
+
+    def __init__(self, path: str | Path, cfg: FramesConfig, *, start_s: float | None = None,
+                 end_s: float | None = None, collect_stats: bool = False) -> None:
+        self.path = Path(path)
+        self.cfg = cfg
+        self.start_s, self.end_s = start_s, end_s
+        self.source: Source = source_for(self.path)
+        self.stats = StreamStats(collect=collect_stats)
+        self._opened = False
+        self.meta: RecordingMeta
+
+    # ------------------------------------------------------------------ open
+    def __enter__(self) -> FrameStream:
+        self.source.__enter__()
+        try:
+            self._open()
+        except BaseException:
+            self.source.close()
+            raise
+        self._opened = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.source.close()
+
+    def _open(self) -> None:
+        src = self.source
+        result = find_roles(src.readable(), self.cfg.topics, path=self.path)
+        if "scan" in result.errors:
+            raise result.errors["scan"]
+        roles = result.roles
+        if roles.scan is None:
+            raise RoleError("no scan topic (no sensor_msgs/LaserScan in the recording)",
+                            path=self.path)
+        for err in result.errors.values():
+            log.warning("%s", err)
+        self.roles = roles
+        self.conns = {role: [c for c in src.readable() if c.topic == topic]
+                      for role, topic in roles.as_dict().items() if topic}
+        rig = self._rig()
+        self.meta = RecordingMeta(
+            path=self.path, name=self.path.stem if self.path.is_file() else self.path.name,
+            format=src.format, roles=roles, rig=rig, start_ns=src.start_ns, end_ns=src.end_ns,
+            duration_s=src.duration_s, scan_count=sum(c.count for c in self.conns["scan"]),
+        )
+
+    def _first(self, role: str, limit: int = 1) -> list[Any]:
+        """The first ``limit`` decodable messages of a role (for the rig), or []."""
+        out: list[Any] = []
+        conns = self.conns.get(role)
+        if not conns:
+            return out
+        for conn, _, raw in self.source.messages(conns):
+            try:
+                out.append(self.source.deserialize(raw, conn))
+            except Exception:
+                continue
+            if len(out) >= limit:
+                break
+        return out
+
+    def _rig(self) -> Rig:
+        if self.cfg.rig:
+            return build_rig(self.cfg, static_edges=(), camera=None, laser_frame=None,
+                             camera_frame=None)
+        edges: list[decode.TfEdge] = []
+        for msg in self._first("tf_static", MAX_STATIC_MESSAGES):
+            edges.extend(decode.tf_message(msg))
+        camera = None
+        info = self._first("camera_info")
+        if info:
+            try:
+                camera = decode.camera_info(info[0])
+            except DecodeError as err:
+                log.warning("%s: camera_info unusable (%s); using the rig profile", self.path,
+                            err.reason)
+        scans = self._first("scan")
+        laser_frame = decode.frame_name(scans[0].header.frame_id) if scans else None
+        images = self._first("image")
+        camera_frame = decode.frame_name(images[0].header.frame_id) if images else None
+        if camera_frame is None and info:
+            camera_frame = decode.frame_name(info[0].header.frame_id)
+        return build_rig(self.cfg, static_edges=edges, camera=camera, laser_frame=laser_frame,
+                         camera_frame=camera_frame)
+
+    # ------------------------------------------------------------------ iterate
+    def __iter__(self) -> Iterator[Frame]:
+        if not self._opened:
+            raise ReplayError("FrameStream used outside its with-block", path=self.path)
+        return self._frames()
+
+    def _frames(self) -> Iterator[Frame]:
+        src, cfg = self.source, self.cfg
+        use_header = cfg.clock is Clock.HEADER
+        skew_ns = round(cfg.max_image_skew_ms * 1e6)
+        t0 = src.start_ns
+        lo = None if self.start_s is None else t0 + int(self.start_s * NS)
+        hi = None if self.end_s is None else t0 + int(self.end_s * NS)
+        role_of: dict[int, str] = {}
+        for role, conns in self.conns.items():
+            if role in {"camera_info", "tf_static"} or (role == "tf" and "odom" in self.conns):
+                continue
+            for c in conns:
+                role_of[id(c)] = role
+        wanted = [c for role, conns in self.conns.items() for c in conns if id(c) in role_of]
+        tracks = {r: Track() for r in ("image", "odom", "tf", "truth_target", "truth_others")}
+        pending: list[_Pending] = []
+        warned: set[str] = set()
+        last_emitted = -(2**63)
+        index = 0
+
+        def ready(p: _Pending, log_now: int) -> bool:
+            if log_now - p.log_ns > LOOKAHEAD_NS:
+                return True
+            need = {"image": p.stamp + skew_ns, "odom": p.stamp, "tf": p.stamp,
+                    "truth_target": p.stamp, "truth_others": p.stamp}
+            return all(tr.ended or tr.latest >= need[r] or r not in active
+                       for r, tr in tracks.items())
+
+        active = {role_of[id(c)] for c in wanted}
+
+        def emit(p: _Pending) -> Frame:
+            nonlocal index, last_emitted
+            scan = p.scan
+            if p.stamp < last_emitted:
+                self.stats.nonmonotonic_scans += 1
+            last_emitted = max(last_emitted, p.stamp)
+            img = self._pair_image(tracks["image"], p.stamp, skew_ns)
+            pose = interp_pose(tracks["odom"] if "odom" in active else tracks["tf"], p.stamp)
+            truth = None
+            target = interp_xy(tracks["truth_target"], p.stamp)
+            others = interp_others(tracks["truth_others"], p.stamp)
+            if target is not None or others is not None:
+                truth = Truth(target, others if others is not None else np.zeros((0, 2)))
+            frame = Frame(index=index, stamp_ns=p.stamp, log_ns=p.log_ns, scan=scan, image=img,
+                          pose=pose, truth=truth)
+            index += 1
+            self.stats.frames += 1
+            self.stats.with_image += img is not None
+            return frame
+
+        def flush(log_now: int, final: bool) -> Iterator[Frame]:
+            while pending and (final or ready(pending[0], log_now)):
+                p = pending.pop(0)
+                if (lo is None or p.log_ns >= lo) and (hi is None or p.log_ns < hi):
+                    yield emit(p)
+            horizon = pending[0].stamp if pending else last_emitted
+            keep = horizon - max(skew_ns, HOLD_NS) - MAX_GAP_NS
+            for tr in tracks.values():
+                tr.prune(keep)
+
+        log_now = t0
+        for conn, log_ns, raw in src.messages(wanted):
+            log_now = max(log_now, log_ns)
+            if hi is not None and log_ns >= hi + LOOKAHEAD_NS:
+                break
+            role = role_of[id(conn)]
+            try:
+                msg = src.deserialize(raw, conn)
+                self._add(role, msg, log_ns, use_header, tracks, pending)
+            except Exception as err:  # a damaged message is skipped, the replay goes on
+                self.stats.undecodable[conn.topic] = self.stats.undecodable.get(conn.topic, 0) + 1
+                if conn.topic not in warned:
+                    warned.add(conn.topic)
+                    text = err.reason if isinstance(err, ReplayError) else str(err)
+                    log.warning("%s: skipping undecodable messages on %s (%s)", self.path,
+                                conn.topic, " ".join(text.split())[:120])
+                continue
+            if role == "scan" or (pending and ready(pending[0], log_now)):
+                yield from flush(log_now, False)
+        for tr in tracks.values():
+            tr.ended = True
+        yield from flush(log_now, True)
+
+    def _add(self, role: str, msg: Any, log_ns: int, use_header: bool,
+             tracks: dict[str, Track], pending: list[_Pending]) -> None:
+        def when(stamp: int) -> int:
+            return stamp if use_header else log_ns
+
+        if role == "scan":
+            scan = decode.laser_scan(msg)
+            self.stats.scans += 1
+            if self.stats.collect:
+                self.stats.clock_offsets_s.append((scan.stamp_ns - log_ns) / NS)
+            p = _Pending(when(scan.stamp_ns), log_ns, scan)
+            i = len(pending)
+            while i > 0 and pending[i - 1].stamp > p.stamp:
+                i -= 1
+            pending.insert(i, p)
+        elif role == "image":
+            tracks["image"].add(when(decode.stamp_ns(msg)), (msg, self.conns["image"][0].msgtype))
+        elif role == "odom":
+            stamp, pose = decode.odometry(msg)
+            tracks["odom"].add(when(stamp), pose)
+        elif role == "tf":
+            for stamp, parent, child, tf in decode.tf_message(msg):
+                if parent == ODOM_FRAME and child in BASE_FRAMES:
+                    tracks["tf"].add(when(stamp), Pose2D(float(tf.translation[0]),
+                                                         float(tf.translation[1]), tf.yaw_rad))
+        elif role == "truth_target":
+            stamp, xy = decode.pose_stamped(msg)
+            tracks["truth_target"].add(when(stamp), xy)
+        elif role == "truth_others":
+            stamp, arr = decode.pose_array(msg)
+            tracks["truth_others"].add(when(stamp), arr)
+
+    def _pair_image(self, track: Track, stamp: int, skew_ns: int) -> CameraImage | None:
+        k = track.nearest(stamp, skew_ns)
+        if k is None:
+            return None
+        msg, msgtype = track.v[k]
+        try:
+            img = decode.image(msg, msgtype)
+        except DecodeError as err:
+            self.stats.undecodable_images += 1
+            log.warning("%s: image at %d ns is unusable (%s); frame has no image", self.path,
+                        track.t[k], err.reason)
+            return None
+        if self.stats.collect:
+            self.stats.skews_ms.append(abs(track.t[k] - stamp) / 1e6)
+        return CameraImage(stamp_ns=img.stamp_ns, frame_id=img.frame_id, encoding=img.encoding,
+                           data=img.data, decoder=_safe_decoder(img, self.path))
+
+
+def _safe_decoder(img: CameraImage, path: Path) -> Callable[[], Any]:
+    """Decoding errors name the recording (the frame pipeline turns them into 'no image')."""
+    def run() -> Any:
+        try:
+            return img.decoder()
+        except DecodeError as err:
+            raise DecodeError(err.reason, path=path) from err
+        except Exception as err:
+            raise DecodeError(f"undecodable image ({err})", path=path) from err
+    return run
+
+
+def open_frames(path: str | Path, cfg: FramesConfig, *, start_s: float | None = None,
+                end_s: float | None = None) -> FrameStream:
+    """Open a recording as a stream of Frames; use as ``with open_frames(...) as frames:``.
+
+    ``start_s``/``end_s`` are seconds from the recording's first message. A truncated recording
+    yields the frames read so far and logs one warning saying where it stopped. Bad input raises
+    ReplayError subclasses.
+    """
+    return FrameStream(path, cfg, start_s=start_s, end_s=end_s)

@@ -1,0 +1,156 @@
+"""ROS 1 ``.bag`` files (chunks uncompressed, bz2 or lz4) through rosbags' rosbag1 reader.
+
+A bag whose index is missing or damaged (a recording that stopped early, a truncated copy) is
+re-indexed in memory by walking its chunks with rosbags' own record parser, so the messages
+before the damage are still read.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from collections.abc import Iterator
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+from rosbags.interfaces import Connection
+from rosbags.rosbag1 import Reader as Reader1
+from rosbags.rosbag1.reader import (
+    Chunk,
+    Header,
+    IndexData,
+    ReaderError,
+    RecordType,
+    decompressors,
+    read_uint32,
+)
+from rosbags.typesys import Stores
+
+from replay.sources.base import NS, Conn, Source, log, normalize_msgtype
+
+
+class RecoveringReader1(Reader1):
+    """rosbags' Reader that rebuilds the index by a linear scan when the bag's index is unusable."""
+
+    recovered: str | None = None
+
+    def open(self) -> None:
+        try:
+            super().open()
+        except ReaderError as err:
+            text = str(err)
+            if "index" not in text.lower():
+                raise
+            self.recovered = text
+            self._scan()
+
+    def _scan(self) -> None:
+        self.bio = bio = self.path.open("rb")
+        bio.readline()
+        Header.read(bio, RecordType.BAGHEADER)
+        bio.seek(read_uint32(bio), os.SEEK_CUR)
+        conns: dict[int, Connection] = {}
+        indexes: dict[int, list[IndexData]] = defaultdict(list)
+        self.chunks = {}
+        size = os.fstat(bio.fileno()).st_size
+        while bio.tell() < size:
+            pos = bio.tell()
+            try:
+                header = Header.read(bio)
+                op = header.get_uint8("op")
+                datasize = read_uint32(bio)
+            except ReaderError:
+                break
+            datapos = bio.tell()
+            if op != RecordType.CHUNK:
+                bio.seek(datasize, os.SEEK_CUR)
+                continue
+            raw = bio.read(datasize)
+            if len(raw) < datasize:
+                break
+            try:
+                decompress = decompressors[header.get_string("compression")]
+                found = self._walk_chunk(BytesIO(decompress(raw)), pos, conns, indexes)
+            except Exception:  # a damaged chunk ends the readable part
+                break
+            if found:
+                self.chunks[pos] = Chunk(datasize, datapos, decompress)
+        self.indexes = {cid: sorted(indexes[cid]) for cid in conns}
+        self.connections = [
+            Connection(*c[0:5], len(self.indexes[c.id]), *c[6:]) for c in conns.values()
+        ]
+
+    def _walk_chunk(
+        self, chunk: BytesIO, pos: int, conns: dict[int, Connection],
+        indexes: dict[int, list[IndexData]],
+    ) -> bool:
+        """Index one decompressed chunk; returns whether it held any record."""
+        end = len(chunk.getbuffer())
+        pending: list[tuple[int, IndexData]] = []
+        new: dict[int, Connection] = {}
+        outer = self.bio
+        while chunk.tell() < end:
+            offset = chunk.tell()
+            header = Header.read(chunk)
+            op = header.get_uint8("op")
+            if op == RecordType.CONNECTION:
+                chunk.seek(offset)
+                self.bio = chunk
+                try:
+                    conn = self.read_connection()
+                finally:
+                    self.bio = outer
+                new[conn.id] = conn
+                continue
+            datasize = read_uint32(chunk)
+            if op == RecordType.MSGDATA:
+                pending.append((header.get_uint32("conn"),
+                                IndexData(header.get_time("time"), pos, offset)))
+            chunk.seek(datasize, os.SEEK_CUR)
+        conns.update(new)
+        for cid, entry in pending:
+            if cid in conns:
+                indexes[cid].append(entry)
+        return bool(pending or new)
+
+
+class Ros1Source(Source):
+    """A ROS 1 bag: definitions come from the bag; ROS 1 serialisation."""
+
+    format = "ros1"
+    ros1 = True
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.reader: RecoveringReader1 | None = None
+
+    def open(self) -> None:
+        self.reader = reader = RecoveringReader1(self.path)
+        reader.open()
+        self.connections = [
+            Conn(i, c.topic, normalize_msgtype(c.msgtype), c.msgcount, True, c, c.msgdef.data,
+                 "msg")
+            for i, c in enumerate(reader.connections)
+        ]
+        firsts = [idx[0].time for idx in reader.indexes.values() if idx]
+        lasts = [idx[-1].time for idx in reader.indexes.values() if idx]
+        self.start_ns, self.end_ns = (min(firsts), max(lasts)) if firsts else (0, 0)
+        if reader.recovered:
+            count = sum(len(v) for v in reader.indexes.values())
+            self.truncated = (f"truncated after {(self.end_ns - self.start_ns) / NS:.1f} s "
+                              f"({count} messages); read what was there")
+            log.warning("%s: %s (%s)", self.path, self.truncated, reader.recovered)
+        self.build_typestore(Stores.ROS1_NOETIC)
+
+    def close(self) -> None:
+        if self.reader is not None and self.reader.bio is not None:
+            self.reader.close()
+        self.reader = None
+
+    def _iter(self, conns: list[Conn]) -> Iterator[tuple[Conn, int, bytes]]:
+        assert self.reader is not None
+        by_id: dict[int, Conn] = {c.native.id: c for c in conns}
+        natives: list[Any] = [c.native for c in conns]
+        for native, log_ns, raw in self.reader.messages(natives):
+            yield by_id[native.id], log_ns, raw
