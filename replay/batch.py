@@ -30,7 +30,6 @@ import logging
 import math
 import multiprocessing
 import os
-import re
 import shutil
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -156,28 +155,16 @@ def recording_name(path: Path) -> str:
     return path.name if path.is_dir() else path.stem
 
 
-_SPEED = re.compile(r"(?:^|[_\-])(?:v|speed)?(\d+)[p.](\d+)(?:mps|ms|m_s)?(?=$|[_\-])")
-_RUN = re.compile(r"(?:^|[_\-])(?:run|r|seed|s)(\d+)(?=$|[_\-])")
-_CLOTHING = ("trousers", "skirt")
+def group_fields(name: str, summary: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """``speed``, ``clothing``, ``scenario`` as ``replay score`` groups them, plus ``speed_mps``."""
+    from replay.corpus import group_keys
 
-
-def group_fields(name: str) -> dict[str, Any]:
-    """Group fields parsed from a recording name such as ``paper_0p5mps_skirt_run007``.
-
-    ``scenario`` is the first name token, ``speed_mps`` a number written ``0p5``/``0.5`` (with an
-    optional ``v``/``speed`` prefix and ``mps`` suffix), ``clothing`` ``trousers`` or ``skirt``, and
-    ``run`` the number after ``run``/``seed``. Fields not found are None.
-    """
-    low = name.lower()
-    speed = _SPEED.search(low)
-    run = _RUN.search(low)
-    tokens = re.split(r"[_\-]", low)
-    return {
-        "scenario": tokens[0] if tokens and tokens[0] else None,
-        "speed_mps": float(f"{speed.group(1)}.{speed.group(2)}") if speed else None,
-        "clothing": next((c for c in _CLOTHING if c in tokens), None),
-        "run": int(run.group(1)) if run else None,
-    }
+    groups: dict[str, Any] = dict(group_keys(name, summary or {}))
+    try:
+        groups["speed_mps"] = float(groups["speed"])
+    except (TypeError, ValueError):
+        groups["speed_mps"] = math.nan
+    return groups
 
 
 # --------------------------------------------------------------------------- units
@@ -248,9 +235,12 @@ def replay_unit(unit: Unit, out_dir: Path) -> dict[str, Any]:
     from replay.runner import run_replay
 
     cfg = unit.config()
-    result = run_replay(unit.recording, [unit.tracker], cfg, out_dir=out_dir, sinks=())
+    # This process is already fresh and runs one tracker: no second process inside (DESIGN 6).
+    result = run_replay(unit.recording, [unit.tracker], cfg, out_dir=out_dir, sinks=(),
+                        isolate=False)
     tsum = result.summary["trackers"][unit.tracker]
-    row: dict[str, Any] = {"scored": tsum.get("scored", True), "source": tsum.get("source")}
+    row: dict[str, Any] = group_fields(unit.name, result.summary)
+    row.update(scored=tsum.get("scored", True), source=tsum.get("source"))
     row.update(tsum.get("paper", {}))
     _flatten("", tsum.get("continuous", {}), row)
     row["frames"] = result.summary.get("recording", {}).get("frames")
@@ -316,6 +306,18 @@ def load_done(unit: Unit) -> dict[str, Any] | None:
     if record.get("key") != unit.key or not isinstance(record.get("row"), dict):
         return None
     return record
+
+
+def remove_stale(units_dir: Path) -> None:
+    """Remove the temp folders of units whose process is gone (a killed batch leaves them)."""
+    for tmp in units_dir.glob(".tmp-*"):
+        try:
+            pid = int(tmp.name.rsplit("-", 1)[1])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(tmp, ignore_errors=True)
+        except (ValueError, IndexError, PermissionError):
+            continue
 
 
 # --------------------------------------------------------------------------- executors
@@ -445,7 +447,9 @@ def run_units(units: Sequence[Unit], executor: Executor, *, unit_fn: UnitFn = re
     if on_start is not None:
         on_start(len(todo), len(units) - len(todo))
     if todo:
-        Path(units[todo[0]].out_dir).parent.mkdir(parents=True, exist_ok=True)
+        units_dir = Path(units[todo[0]].out_dir).parent
+        units_dir.mkdir(parents=True, exist_ok=True)
+        remove_stale(units_dir)
         for j, result in executor.map(execute_unit, [(units[i], unit_fn) for i in todo]):
             u = units[todo[j]]
             if isinstance(result, BaseException):
@@ -482,9 +486,10 @@ def results_row(outcome: Outcome, root: Path) -> dict[str, Any]:
         "unit_key": u.key,
         "unit_dir": os.path.relpath(u.out_dir, root),
     }
-    row.update(group_fields(u.name))
     row.update(u.extra)
     row.update(outcome.row or {})
+    if "speed" not in row:
+        row.update(group_fields(u.name))
     return row
 
 
@@ -579,18 +584,35 @@ def run_batch(paths: Sequence[str | Path] | Sequence[Recording], trackers: Seque
             ex.close()
     df = results_frame(outcomes, out)
     results_path = write_results(df, out / RESULTS_FILE)
-    report_dir = write_report(df, out / "report") if report and len(df) else None
+    report_dir = None
+    if report and len(df):
+        report_dir = out / "report"
+        write_report(df, out, report_dir)
     return BatchResult(out, df, results_path, report_dir,
                        computed=sum(not o.cached for o in outcomes),
                        cached=sum(o.cached for o in outcomes),
                        errors=[o.error for o in outcomes if o.error])
 
 
-def write_report(df: Any, report_dir: Path, **kwargs: Any) -> Path | None:
-    """The Table-1 report of ``df`` through ``replay.report``."""
-    try:
-        import replay.report as report  # type: ignore[import-not-found,unused-ignore]
-    except ImportError:
-        log.warning("replay.report is not available: no report written")
-        return None
-    return report.write_report(df, report_dir, **kwargs)
+def run_folders(df: Any, root: Path) -> list[Path]:
+    """The run folders (``<recording>/`` with the tracker's table) of a results table's units."""
+    folders: list[Path] = []
+    for unit_dir, tables in zip(df["unit_dir"], df["tables"], strict=True):
+        for rel in json.loads(tables).values():
+            folder = (root / unit_dir / rel).parent
+            if folder not in folders:
+                folders.append(folder)
+    return folders
+
+
+def write_report(df: Any, root: Path, report_dir: Path, *, group_by: str = "speed",
+                 paper_reference: bool = False) -> Any:
+    """The Table-1 report (``replay.report``) of a batch's units in ``report_dir``; the Report."""
+    from replay.corpus import score_corpus
+    from replay.report import build_report
+    from replay.report import write_report as write_tables
+
+    corpus = score_corpus(run_folders(df, root), group_by=group_by, keep_frames=True)
+    report = build_report(corpus, paper_reference=paper_reference)
+    write_tables(report, report_dir)
+    return report

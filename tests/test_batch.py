@@ -1,0 +1,189 @@
+"""Batch: path expansion, cache keys, hash cache, identical results for 1 and 2 workers, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from batch_corpus import comparable, write_corpus
+from typer.testing import CliRunner
+
+from replay.batch import (
+    UNIT_MARKER,
+    LocalExecutor,
+    Recording,
+    execute_unit,
+    expand_paths,
+    hash_recordings,
+    make_units,
+    run_batch,
+    unit_key,
+)
+from replay.config import ReplayConfig, apply_overrides
+from replay.errors import SourceError
+
+TRACKERS = ["alg1", "mil"]
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return write_corpus(tmp_path_factory.mktemp("corpus"), n=2)
+
+
+@pytest.fixture(scope="module")
+def one_worker(corpus: list[Path], tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("w1")
+    return run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=out, executor=LocalExecutor(1),
+                     report=False)
+
+
+# --------------------------------------------------------------------------- paths and keys
+
+
+def test_expand_paths_finds_files_bag_folders_and_globs(tmp_path: Path) -> None:
+    (tmp_path / "a.mcap").write_bytes(b"x")
+    (tmp_path / "b.bag").write_bytes(b"y")
+    (tmp_path / "notes.txt").write_text("not a recording")
+    bag = tmp_path / "sub" / "bag2"
+    bag.mkdir(parents=True)
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}")
+    (bag / "bag2_0.db3").write_bytes(b"z")  # part of the bag folder, not a recording of its own
+    assert expand_paths([tmp_path]) == sorted([tmp_path / "a.mcap", tmp_path / "b.bag", bag])
+    assert expand_paths([bag]) == [bag]
+    assert expand_paths([str(tmp_path / "*.mcap"), tmp_path / "a.mcap"]) == [tmp_path / "a.mcap"]
+    with pytest.raises(SourceError, match="no such file"):
+        expand_paths([tmp_path / "missing.mcap"])
+    with pytest.raises(SourceError, match="matches nothing"):
+        expand_paths([str(tmp_path / "*.db3")])
+    with pytest.raises(SourceError, match="no recording here"):
+        expand_paths([tmp_path / "notes.txt"])
+
+
+def test_hash_cache_reuses_unchanged_recordings(tmp_path: Path) -> None:
+    rec = tmp_path / "a.mcap"
+    rec.write_bytes(b"first")
+    cache = tmp_path / "hashes.json"
+    [first] = hash_recordings([rec], cache)
+    data = json.loads(cache.read_text())
+    data[str(rec.resolve())]["sha256"] = "cached"  # proves the next call does not rehash
+    cache.write_text(json.dumps(data))
+    assert hash_recordings([rec], cache)[0].sha256 == "cached"
+    rec.write_bytes(b"second, longer")  # size and mtime change: hashed again
+    assert hash_recordings([rec], cache)[0].sha256 not in ("cached", first.sha256)
+
+
+def test_unit_key_follows_tracker_config_scoring_and_recording() -> None:
+    cfg = ReplayConfig()
+    key = unit_key("abc", "alg1", cfg)
+    assert unit_key("abc", "alg1", ReplayConfig()) == key
+    assert unit_key("abd", "alg1", cfg) != key
+    assert unit_key("abc", "mil", cfg) != key
+    assert unit_key("abc", "alg1", apply_overrides(cfg, ["alg1.theta=30"])) != key
+    assert unit_key("abc", "alg1", apply_overrides(cfg, ["scoring.fp_radius_m=0.5"])) != key
+    # another tracker's parameters do not touch this tracker's units
+    assert unit_key("abc", "mil", apply_overrides(cfg, ["alg1.theta=30"])) == \
+        unit_key("abc", "mil", cfg)
+
+
+def test_a_failing_unit_is_reported_and_never_marked_done(tmp_path: Path) -> None:
+    bad = tmp_path / "broken.mcap"
+    bad.write_bytes(b"not an mcap file")
+    recs = [Recording(bad, "broken", "0" * 64)]
+    [unit] = make_units(recs, ["mil"], ReplayConfig(), tmp_path / "units")
+    record = execute_unit(unit)
+    assert "broken.mcap" in record["error"]
+    assert not Path(unit.out_dir).exists()
+    assert not list((tmp_path / "units").glob(".tmp-*"))
+
+
+# --------------------------------------------------------------------------- real batches
+
+
+def test_one_batch_row_per_unit_with_paper_fields(one_worker, corpus: list[Path]) -> None:
+    df = one_worker.results
+    assert one_worker.errors == []
+    assert (one_worker.computed, one_worker.cached) == (4, 0)
+    assert len(df) == len(corpus) * len(TRACKERS)
+    for col in ("recording", "tracker", "config_hash", "speed", "clothing", "scenario",
+                "l_m", "L_m", "robot_m", "fp", "ended_by", "share_correct"):
+        assert col in df.columns, col
+    assert sorted(df["speed"].unique()) == ["0.5", "0.9"]
+    assert set(df["clothing"]) == {"trousers"}
+    assert pd.read_parquet(one_worker.results_path).shape == df.shape
+    for unit_dir in df["unit_dir"]:
+        assert (one_worker.out_dir / unit_dir / UNIT_MARKER).is_file()
+
+
+def test_two_workers_give_results_identical_to_one(one_worker, corpus: list[Path],
+                                                   tmp_path: Path) -> None:
+    two = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=tmp_path,
+                    executor=LocalExecutor(2), report=False)
+    pd.testing.assert_frame_equal(comparable(two.results), comparable(one_worker.results))
+    for unit_dir, tables in zip(two.results["unit_dir"], two.results["tables"], strict=True):
+        for rel in json.loads(tables).values():
+            pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / unit_dir / rel),
+                                          pd.read_parquet(one_worker.out_dir / unit_dir / rel))
+
+
+def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Path],
+                                                    tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    code = ("import sys; from replay.cli import main; sys.argv = ['replay', 'batch', *sys.argv[1:]];"
+            " main()")
+    args = [sys.executable, "-c", code, *map(str, corpus), "--out", str(out), "--workers", "1",
+            "--no-report"]
+    proc = subprocess.Popen(args, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    try:
+        while not list(out.glob(f"units/*/{UNIT_MARKER}")):
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+            assert time.monotonic() < deadline, "no unit finished"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done = {p: p.stat().st_mtime_ns for p in out.glob(f"units/*/{UNIT_MARKER}")}
+    assert 1 <= len(done) < 4
+    assert not (out / "results.parquet").exists()
+
+    resumed = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=out,
+                        executor=LocalExecutor(2), report=False)
+    assert (resumed.cached, resumed.computed) == (len(done), 4 - len(done))
+    assert {p: p.stat().st_mtime_ns for p in done} == done  # finished units were not rewritten
+    assert not list(out.glob("units/.tmp-*"))
+    pd.testing.assert_frame_equal(comparable(resumed.results), comparable(one_worker.results))
+
+    again = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=out,
+                      executor=LocalExecutor(2), report=False)
+    assert (again.cached, again.computed) == (4, 0)
+
+
+def test_cli_batch_prints_mu_and_writes_results(one_worker, corpus: list[Path]) -> None:
+    from replay.cli import app
+
+    # the same folder: everything is cached, so this only checks the command's glue
+    result = CliRunner().invoke(app, ["batch", str(corpus[0].parent), "--out",
+                                      str(one_worker.out_dir), "--workers", "2"])
+    assert result.exit_code == 0, result.output
+    assert "4 cached" in result.output and "results:" in result.output
+    assert (one_worker.out_dir / "report").is_dir()
+
+
+def test_cli_batch_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
+    from replay.cli import app
+
+    result = CliRunner().invoke(app, ["batch", str(tmp_path / "none.mcap"), "--out",
+                                      str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert "none.mcap: no such file" in result.output
+    both = CliRunner().invoke(app, ["batch", str(tmp_path), "--out", str(tmp_path / "o"),
+                                    "--workers", "2", "--ray", "auto"])
+    assert both.exit_code == 2 and "either --workers or --ray" in both.output
