@@ -333,7 +333,8 @@ class StreamStats:
     scans: int = 0
     frames: int = 0
     with_image: int = 0
-    nonmonotonic_scans: int = 0
+    nonmonotonic_scans: int = 0  # scans whose stamp is older than an earlier scan's
+    late_scans: int = 0  # ... and arrived too late to be sorted back into order
     undecodable: dict[str, int] = field(default_factory=dict)
     undecodable_images: int = 0
     skews_ms: list[float] = field(default_factory=list)  # only when collect_skews
@@ -359,6 +360,7 @@ class FrameStream:
         self.source: Source = source_for(self.path)
         self.stats = StreamStats(collect=collect_stats)
         self._opened = False
+        self._max_scan_stamp = -(2**63)
         self.meta: RecordingMeta
 
     # ------------------------------------------------------------------ open
@@ -478,7 +480,7 @@ class FrameStream:
             nonlocal index, last_emitted
             scan = p.scan
             if p.stamp < last_emitted:
-                self.stats.nonmonotonic_scans += 1
+                self.stats.late_scans += 1
             last_emitted = max(last_emitted, p.stamp)
             img = self._pair_image(tracks["image"], p.stamp, skew_ns)
             pose = interp_pose(tracks["odom"] if "odom" in active else tracks["tf"], p.stamp)
@@ -538,6 +540,9 @@ class FrameStream:
             if self.stats.collect:
                 self.stats.clock_offsets_s.append((scan.stamp_ns - log_ns) / NS)
             p = _Pending(when(scan.stamp_ns), log_ns, scan)
+            if p.stamp < self._max_scan_stamp:
+                self.stats.nonmonotonic_scans += 1
+            self._max_scan_stamp = max(self._max_scan_stamp, p.stamp)
             i = len(pending)
             while i > 0 and pending[i - 1].stamp > p.stamp:
                 i -= 1

@@ -196,7 +196,8 @@ class Source:
                     raise KeyError(f"no definition of {conn.msgtype}")
                 done.add(conn.msgtype)
             except Exception as err:  # rosbags' parser raises many kinds on odd definitions
-                self.skip(conn.topic, f"type {conn.msgtype} cannot be parsed ({_describe(err)})")
+                why = _describe(err).split(":")[0]
+                self.skip(conn.topic, f"type {conn.msgtype} has no usable definition ({why})")
         self.store = store
 
     def skip(self, topic: str, reason: str) -> None:

@@ -1,0 +1,72 @@
+"""``replay info PATH [--json]``: what is in a recording and what is wrong with it (DESIGN 10)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from replay.cli.common import handle_errors
+from replay.config import Clock, FramesConfig, TopicsConfig
+from replay.info import RecordingInfo, recording_info
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def print_info(info: RecordingInfo, console: Console) -> None:
+    """The human view: a header, a topic table, roles, geometry and problems."""
+    console.print(f"[bold]{info.path}[/bold]  {info.format}, {info.duration_s:.2f} s, "
+                  f"{info.message_count} messages, {info.frames} frames")
+    topics = Table(title="topics", title_justify="left")
+    for col in ("topic", "type", "count", "rate Hz", "role"):
+        topics.add_column(col, justify="right" if col in {"count", "rate Hz"} else "left")
+    role_of = {v: k for k, v in info.roles.items() if v}
+    for t in info.topics:
+        topics.add_row(t.name, t.type, str(t.count), _fmt(t.rate_hz), role_of.get(t.name, ""))
+    console.print(topics)
+    facts = Table(show_header=False, title="recording", title_justify="left")
+    facts.add_column("key", style="bold")
+    facts.add_column("value")
+    for key in ("scan", "image", "sync", "clock"):
+        value = getattr(info, key)
+        facts.add_row(key, ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()) if value else "-")
+    facts.add_row("rig", info.rig_source or "-")
+    console.print(facts)
+    if info.problems:
+        console.print("[bold yellow]problems[/bold yellow]")
+        for p in info.problems:
+            console.print(f"  - {p}", markup=False, highlight=False)
+    else:
+        console.print("[green]no problems found[/green]")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("info")
+    @handle_errors
+    def info_cmd(
+        path: Annotated[Path, typer.Argument(help="A .bag, .mcap, .db3 or ROS 2 bag folder.")],
+        as_json: Annotated[bool, typer.Option("--json", help="Print the documented JSON.")] = False,
+        clock: Annotated[Clock, typer.Option("--clock", help="Stamp frames by header or log time."
+                                             )] = Clock.HEADER,
+        scan_topic: Annotated[str | None, typer.Option("--scan", help="Scan topic override.")
+                              ] = None,
+        image_topic: Annotated[str | None, typer.Option("--image", help="Image topic override.")
+                               ] = None,
+    ) -> None:
+        """Topics, roles, rates, skews, rig source and problems of a recording."""
+        cfg = FramesConfig(topics=TopicsConfig(scan=scan_topic, image=image_topic), clock=clock)
+        info = recording_info(path, cfg)
+        if as_json:
+            typer.echo(json.dumps(info.to_dict(), indent=2, allow_nan=False, default=str))
+        else:
+            print_info(info, Console(soft_wrap=False))
