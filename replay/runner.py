@@ -1,0 +1,420 @@
+"""Drives a recording's frames through trackers and sinks and writes ``runs/<recording>/``.
+
+Data flows one way: frames -> trackers -> scored steps -> sinks and per-frame tables -> scores ->
+``summary.json`` (DESIGN 2, 11).
+
+Process isolation (DESIGN 6): OpenCV's TrackerMIL draws from a process-wide random state that
+``cv2.setRNGSeed`` does not reset, so a tracker's results would depend on what else ran in its
+process. Each tracker therefore runs over the recording in its own fresh process (spawn, one
+tracker per process). The worker opens the recording itself, steps every frame and streams its
+TrackSteps back in small batches through a bounded queue (memory stays flat). This process reads
+the same frames once, pairs every frame with each tracker's step, scores it and feeds the sinks.
+Two trackers thus also use two cores.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import importlib
+import logging
+import math
+import multiprocessing as mp
+import queue as queue_mod
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import replay.errors as errors_mod
+from replay import __version__
+from replay.annotations import load_annotations
+from replay.config import FramesConfig, ReplayConfig
+from replay.errors import ConfigError, ReplayError
+from replay.frames import RecordingMeta, open_frames
+from replay.manifest import recording_hash
+from replay.rig import Rig
+from replay.scoring import classify_frame, score_run
+from replay.sinks import RunMeta, ScoredStep, Sink
+from replay.summary import build_summary, tracker_entry, write_summary
+from replay.table import TableWriter
+from replay.trackers.base import TrackStep
+from replay.types import Frame
+
+log = logging.getLogger("replay.runner")
+
+#: Default root of run folders: ``runs/<recording>/`` in the current directory.
+DEFAULT_OUT_ROOT = Path("runs")
+#: TrackSteps per message from a worker, and messages in flight per worker.
+BATCH_STEPS = 16
+QUEUE_BATCHES = 4
+#: How often a waiting parent checks that its workers are still alive, and when it gives up.
+POLL_S = 0.5
+STALL_S = 600.0
+
+Progress = Callable[[int, int | None], None]
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """What a run produced: the folder, one table per tracker, the summary and the Rerun file."""
+
+    meta: RecordingMeta
+    out_dir: Path
+    tables: dict[str, Path]
+    summary: dict[str, Any]
+    summary_path: Path
+    rrd_path: Path | None
+
+
+# ----------------------------------------------------------------------------- scoring a step
+
+
+def _odom_to_laser(rig: Rig, xy_odom: np.ndarray) -> np.ndarray:
+    """Move odom points into the laser frame taking odom as base_footprint (no pose known)."""
+    pts = np.asarray(xy_odom, dtype=np.float64).reshape(-1, 2)
+    return rig.base_to_laser(np.column_stack([pts, np.zeros(len(pts))]))
+
+
+def score_step(frame: Frame, step: TrackStep, rig: Rig, fp_radius_m: float) -> ScoredStep:
+    """The step's estimate in odom and its per-frame class against truth (DESIGN 7).
+
+    The estimate goes laser -> base_footprint (rig) -> odom (the frame's pose). Without a pose,
+    truth is moved into the laser frame instead (odom taken to coincide with base_footprint), the
+    estimate has no odom position, and the class and error are those of the laser-frame comparison.
+    """
+    truth = frame.truth
+    truth_xy = truth.target_xy_m if truth is not None else None
+    others = truth.others_xy_m if truth is not None else np.zeros((0, 2))
+    est = step.target_xy_m
+    if frame.pose is not None:
+        odom: tuple[float, float] | None = None
+        if est is not None:
+            xy = frame.pose.to_odom(rig.laser_to_base(np.array([est]))[:, :2])[0]
+            odom = (float(xy[0]), float(xy[1]))
+        frame_class, error_m = classify_frame(odom, truth_xy, others, fp_radius_m)
+        return ScoredStep(step, odom, error_m, frame_class)
+    truth_l = None
+    if truth_xy is not None:
+        t = _odom_to_laser(rig, np.array([truth_xy]))[0]
+        truth_l = (float(t[0]), float(t[1]))
+    others_l = _odom_to_laser(rig, others) if len(others) else np.zeros((0, 2))
+    frame_class, error_m = classify_frame(est, truth_l, others_l, fp_radius_m)
+    return ScoredStep(step, None, error_m, frame_class)
+
+
+# ----------------------------------------------------------------------------- step sources
+
+
+@dataclass(frozen=True)
+class _Job:
+    """Everything a worker needs; plain picklable data (a ReplayConfig holds a mappingproxy)."""
+
+    path: str
+    tracker: str
+    module: str
+    frames: FramesConfig
+    config: Any
+    start_s: float | None
+    end_s: float | None
+
+
+def _quiet_reader_logs() -> None:
+    # The parent reads the same frames and reports their warnings once.
+    for name in ("replay.frames", "replay.sources", "replay.decode"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
+def _new_tracker(name: str, module: str) -> Any:
+    import replay.trackers as trackers
+
+    if module:
+        importlib.import_module(module)
+    return trackers.create(name)
+
+
+def _worker(job: _Job, out: Any) -> None:
+    """Process entry point: one tracker over the whole recording, steps streamed to ``out``."""
+    _quiet_reader_logs()
+    try:
+        tracker = _new_tracker(job.tracker, job.module)
+        with open_frames(Path(job.path), job.frames, start_s=job.start_s, end_s=job.end_s) as fs:
+            tracker.reset(fs.meta.rig, job.config)
+            batch: list[TrackStep] = []
+            for frame in fs:
+                batch.append(tracker.step(frame))
+                if len(batch) >= BATCH_STEPS:
+                    out.put(("steps", batch))
+                    batch = []
+            if batch:
+                out.put(("steps", batch))
+        out.put(("done", None))
+    except ReplayError as err:
+        out.put(("error", (type(err).__name__, err.reason, err.path)))
+    except BaseException:  # a tracker bug: hand the traceback to the parent, then exit
+        out.put(("crash", traceback.format_exc()))
+
+
+def _rebuild_error(name: str, reason: str, path: str | None) -> ReplayError:
+    cls = getattr(errors_mod, name, ReplayError)
+    if not (isinstance(cls, type) and issubclass(cls, ReplayError)):
+        cls = ReplayError
+    return cls(reason, path=path)
+
+
+def _check_step(name: str, frame: Frame, step: TrackStep) -> TrackStep:
+    if step.frame != frame.index or step.stamp_ns != frame.stamp_ns:
+        raise RuntimeError(
+            f"tracker {name}: step (frame {step.frame}, stamp {step.stamp_ns}) does not match "
+            f"frame {frame.index} (stamp {frame.stamp_ns})"
+        )
+    return step
+
+
+class _LocalSteps:
+    """A tracker stepped in this process (``isolate=False``)."""
+
+    def __init__(self, name: str, module: str, rig: Rig, config: Any) -> None:
+        self.name = name
+        self.tracker = _new_tracker(name, module)
+        self.tracker.reset(rig, config)
+
+    def step_for(self, frame: Frame) -> TrackStep:
+        return _check_step(self.name, frame, self.tracker.step(frame))
+
+    def finish(self) -> None:
+        return None
+
+    def stop(self) -> None:
+        return None
+
+
+class _WorkerSteps:
+    """A tracker in its own spawned process, its steps read back in order."""
+
+    def __init__(self, ctx: Any, job: _Job) -> None:
+        self.name = job.tracker
+        self.queue = ctx.Queue(maxsize=QUEUE_BATCHES)
+        self.proc = ctx.Process(target=_worker, args=(job, self.queue), daemon=True,
+                                name=f"replay-{job.tracker}")
+        self.buffer: collections.deque[TrackStep] = collections.deque()
+        self.done = False
+
+    def start(self) -> None:
+        self.proc.start()
+
+    def _receive(self) -> None:
+        """Block until the next message; raise on worker errors or a dead worker."""
+        waited = 0.0
+        while True:
+            alive = self.proc.is_alive()  # checked first: a dead worker's last message may
+            try:  # still be in the pipe
+                kind, payload = self.queue.get(timeout=POLL_S)
+                break
+            except queue_mod.Empty:
+                waited += POLL_S
+            if not alive:
+                raise RuntimeError(f"tracker {self.name}: its worker process exited (code "
+                                   f"{self.proc.exitcode}) without finishing")
+            if waited >= STALL_S:
+                raise RuntimeError(f"tracker {self.name}: no step from its worker for "
+                                   f"{STALL_S:.0f} s")
+        if kind == "steps":
+            self.buffer.extend(payload)
+        elif kind == "done":
+            self.done = True
+        elif kind == "error":
+            raise _rebuild_error(*payload)
+        else:
+            raise RuntimeError(f"tracker {self.name} failed in its worker process:\n{payload}")
+
+    def step_for(self, frame: Frame) -> TrackStep:
+        while not self.buffer:
+            if self.done:
+                raise RuntimeError(f"tracker {self.name}: its worker stopped before frame "
+                                   f"{frame.index}")
+            self._receive()
+        return _check_step(self.name, frame, self.buffer.popleft())
+
+    def finish(self) -> None:
+        """Expect the end of the stream, then reap the process."""
+        while not self.done and not self.buffer:
+            self._receive()
+        if self.buffer:
+            raise RuntimeError(f"tracker {self.name}: its worker saw more frames than this "
+                               "process")
+        self.proc.join(timeout=30)
+        self.stop()
+
+    def stop(self) -> None:
+        """End the worker (if still running) and release the queue; safe to call twice."""
+        if self.proc.is_alive():
+            self.proc.terminate()
+        with contextlib.suppress(Exception):
+            self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(timeout=5)
+        self.queue.cancel_join_thread()
+        self.queue.close()
+
+
+# ----------------------------------------------------------------------------- the run
+
+
+def tracker_module(name: str) -> str:
+    """The module that registers tracker ``name``, imported again inside its worker process."""
+    import replay.trackers as trackers
+
+    return type(trackers.create(name)).__module__
+
+
+def _check_trackers(trackers: Sequence[str], cfg: ReplayConfig) -> dict[str, str]:
+    """Each distinct tracker name with its module; ConfigError for unknown names or configs."""
+    names = list(dict.fromkeys(trackers))
+    if not names:
+        raise ConfigError("no tracker given")
+    modules = {name: tracker_module(name) for name in names}
+    for name in names:
+        cfg.tracker(name)
+    return modules
+
+
+def _expected_frames(meta: RecordingMeta, start_s: float | None, end_s: float | None) -> int:
+    if meta.duration_s <= 0:
+        return meta.scan_count
+    lo = max(0.0, start_s or 0.0)
+    hi = min(meta.duration_s, end_s if end_s is not None else meta.duration_s)
+    return max(0, math.ceil(meta.scan_count * max(0.0, hi - lo) / meta.duration_s))
+
+
+def _close_sinks(sinks: Sequence[Sink], summary: Mapping[str, Any] | None) -> None:
+    first: BaseException | None = None
+    for sink in sinks:
+        try:
+            sink.close(summary)
+        except Exception as err:  # close every sink; report the first failure
+            first = first or err
+    if first is not None and summary is not None:
+        raise first
+
+
+def run_replay(
+    path: str | Path,
+    trackers: Sequence[str],
+    cfg: ReplayConfig,
+    *,
+    out_dir: Path | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    sinks: Sequence[Sink] = (),
+    progress: Progress | None = None,
+    isolate: bool = True,
+) -> RunResult:
+    """Replay ``path`` through ``trackers`` and write ``<out_dir>/<recording>/``.
+
+    Args:
+        path: A recording (bag file, bag folder, .db3 or .mcap).
+        trackers: Registered tracker names; each sees every frame.
+        cfg: The effective configuration (frames, scoring, each tracker's parameters).
+        out_dir: Root of run folders (default ``runs/`` in the current directory).
+        start_s: First second to replay, from the recording's first message.
+        end_s: Last second to replay.
+        sinks: Observers (e.g. the Rerun sink); opened before the first frame, always closed.
+        progress: Called as ``progress(frames_done, frames_expected)`` after each frame.
+        isolate: Run each tracker in its own fresh process (DESIGN 6). ``False`` steps them here;
+            only for callers that already give each (recording, tracker) a fresh process.
+
+    Raises:
+        ReplayError: Bad input (recording, config, tracker name), also from a worker.
+    """
+    path = Path(path)
+    modules = _check_trackers(trackers, cfg)
+    names = list(modules)
+    root = DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)
+    annotations = load_annotations(path)
+    radius = cfg.scoring.fp_radius_m
+    with contextlib.ExitStack() as stack:
+        fs = stack.enter_context(open_frames(path, cfg.frames, start_s=start_s, end_s=end_s))
+        meta = fs.meta
+        run_dir = root / meta.name
+        sha256 = recording_hash(path)
+        sources: dict[str, Any] = {}
+        stack.callback(lambda: [src.stop() for src in sources.values()])
+        if isolate:
+            ctx = mp.get_context("spawn")
+            for name in names:
+                job = _Job(str(path), name, modules[name], cfg.frames, cfg.tracker(name),
+                           start_s, end_s)
+                sources[name] = _WorkerSteps(ctx, job)
+                sources[name].start()
+        else:
+            for name in names:
+                sources[name] = _LocalSteps(name, modules[name], meta.rig, cfg.tracker(name))
+        tables = {name: run_dir / f"{name}.parquet" for name in names}
+        writers = {name: TableWriter(tables[name]) for name in names}
+        run_meta = RunMeta(
+            recording_path=path, recording_name=meta.name, recording_sha256=sha256,
+            recording_format=meta.format, rig=meta.rig, config=cfg, trackers=tuple(names),
+            replay_version=__version__,
+            extra={"annotations": annotations, "start_ns": meta.start_ns, "end_ns": meta.end_ns,
+                   "duration_s": meta.duration_s, "run_dir": run_dir},
+        )
+        opened: list[Sink] = []
+        try:
+            for sink in sinks:
+                sink.open(run_meta)
+                opened.append(sink)
+            expected = _expected_frames(meta, start_s, end_s)
+            states: dict[str, collections.Counter[str]] = {n: collections.Counter() for n in names}
+            frames = 0
+            t0 = time.perf_counter()
+            with contextlib.ExitStack() as table_stack:
+                for w in writers.values():
+                    table_stack.enter_context(w)
+                for frame in fs:
+                    scored = {name: score_step(frame, src.step_for(frame), meta.rig, radius)
+                              for name, src in sources.items()}
+                    for name, s in scored.items():
+                        writers[name].add(frame, s)
+                        states[name][str(s.step.state)] += 1
+                    for sink in opened:
+                        sink.frame(frame, scored)
+                    frames += 1
+                    if progress is not None:
+                        progress(frames, max(expected, frames))
+                for src in sources.values():
+                    src.finish()
+            log.debug("%d frames in %.2f s", frames, time.perf_counter() - t0)
+            entries = {}
+            for name in names:
+                score = score_run(pd.read_parquet(tables[name]), cfg.scoring, tracker=name,
+                                  annotations=annotations)
+                entries[name] = tracker_entry(score, cfg.tracker(name), states[name])
+            summary = build_summary(
+                recording=path.resolve(), sha256=sha256, fmt=meta.format,
+                duration_s=meta.duration_s, frames=frames, trackers=entries, cfg=cfg,
+                window_s=(start_s, end_s), annotations=annotations,
+            )
+            summary_path = run_dir / "summary.json"
+            write_summary(summary_path, summary)
+        except BaseException:
+            _close_sinks(opened, None)
+            raise
+        _close_sinks(opened, summary)
+    rrd = next((getattr(s, "rrd_path", None) for s in sinks
+                if getattr(s, "rrd_path", None) is not None), None)
+    return RunResult(meta, run_dir, tables, summary, summary_path,
+                     Path(rrd) if rrd is not None else None)
+
+
+def run_folder(path: str | Path, cfg: ReplayConfig, out_dir: Path | None = None) -> Path:
+    """Where :func:`run_replay` will write for ``path``: ``<out_dir>/<recording name>/``."""
+    with open_frames(Path(path), cfg.frames) as fs:
+        name = fs.meta.name
+    return (DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)) / name
