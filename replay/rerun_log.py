@@ -59,6 +59,7 @@ TRUTH_GREEN = (40, 200, 80)
 OTHERS_GREY = (150, 150, 150)
 ROBOT_WHITE = (235, 235, 235)
 NO_RHO_GREY = (120, 120, 120)
+JPEG_QUALITY = 85
 TRACKER_COLOURS = ((255, 150, 0), (230, 60, 230), (0, 200, 230), (255, 230, 0))
 
 #: Per-tracker entity leaves of DESIGN 9, plus the shared ones; tests check these exist.
@@ -169,6 +170,16 @@ def _crop(bgr: npt.NDArray[np.uint8], box: Box) -> npt.NDArray[np.uint8] | None:
     return np.ascontiguousarray(bgr[y0:y1, x0:x1])
 
 
+def _jpeg(bgr: npt.NDArray[np.uint8]) -> rr.EncodedImage:
+    """A BGR image as JPEG: crops are logged every frame, raw they would dominate the .rrd."""
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise OutputError(f"could not JPEG-encode a {bgr.shape} image for Rerun")
+    return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
+
+
 def _xyz(xy: npt.ArrayLike) -> npt.NDArray[np.float64]:
     pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     return np.column_stack([pts, np.zeros(len(pts))])
@@ -241,6 +252,10 @@ class RerunSink:
 
         self._meta = meta
         self._trackers = list(meta.trackers)
+        if not self.annotations:
+            # The runner passes the recording's sidecar annotations along with the run.
+            extra = meta.extra.get("annotations") or ()
+            self.annotations = sorted(extra, key=lambda a: a.t_ns)
         for t in self._trackers:
             cfg = meta.config.tracker(t)
             self._lrf_cfgs[t] = getattr(cfg, "lrf", LrfImageConfig())
@@ -379,6 +394,9 @@ class RerunSink:
             # Keep streaming to the web viewer only: closing the file sink writes its footer.
             self.rec.set_sinks(rr.GrpcSink(self.grpc_url))
         if ok:
+            umask = os.umask(0)
+            os.umask(umask)
+            tmp.chmod(0o666 & ~umask)  # mkstemp makes it private; an .rrd is an ordinary output
             os.replace(tmp, self.rrd_path)
         else:
             tmp.unlink(missing_ok=True)
@@ -496,15 +514,9 @@ class RerunSink:
             rec.log("camera/image", rr.Clear(recursive=False))
             return
         if image.is_jpeg:
-            data = image.data
+            rec.log("camera/image", rr.EncodedImage(contents=image.data, media_type="image/jpeg"))
         else:
-            import cv2
-
-            ok, buf = cv2.imencode(".jpg", image.bgr, [cv2.IMWRITE_JPEG_QUALITY, 90])
-            if not ok:
-                return
-            data = buf.tobytes()
-        rec.log("camera/image", rr.EncodedImage(contents=data, media_type="image/jpeg"))
+            rec.log("camera/image", _jpeg(image.bgr))
 
     def _log_world(self, rec: rr.RecordingStream, frame: Frame) -> None:
         pose = frame.pose
@@ -593,7 +605,7 @@ class RerunSink:
             if crop is None:
                 rec.log(f"camera/{t}/{name}", rr.Clear(recursive=False))
             else:
-                rec.log(f"camera/{t}/{name}", rr.Image(crop, color_model="BGR"))
+                rec.log(f"camera/{t}/{name}", _jpeg(crop))
 
     def _log_metrics(self, rec: rr.RecordingStream, t: str, scored: ScoredStep) -> None:
         step = scored.step
