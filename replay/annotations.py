@@ -240,13 +240,19 @@ def _update(recording: Path, change: Callable[[list[AnnotationEvent]], list[Anno
 
 
 def add_annotations(recording: Path, events: Sequence[AnnotationEvent], *,
-                    force: bool = False) -> list[AnnotationEvent]:
-    """Append ``events`` to ``recording``'s sidecar (created if absent); returns all events."""
+                    force: bool = False, skip_existing: bool = False) -> list[AnnotationEvent]:
+    """Append ``events`` to ``recording``'s sidecar (created if absent); returns all events.
+
+    With ``skip_existing`` an event whose id is already there is left out (derived ids, as
+    suggestions have, make adding idempotent); otherwise a colliding id is replaced.
+    """
 
     def change(cur: list[AnnotationEvent]) -> list[AnnotationEvent]:
         ids = {e.id for e in cur}
         added = []
         for ev in events:
+            if skip_existing and ev.id in ids:
+                continue
             while ev.id in ids:  # only on a collision of random ids
                 ev = replace(ev, id=uuid.uuid4().hex[:12])
             ids.add(ev.id)

@@ -62,7 +62,7 @@ import pandas as pd
 from replay.annotations import load_annotations
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
-from replay.scoring import _jsonable, effective_classes, mu, score_run
+from replay.scoring import effective_classes, jsonable, mu, score_run
 
 log = logging.getLogger("replay.corpus")
 
@@ -106,7 +106,7 @@ class CorpusScore:
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return _jsonable({"schema": SCHEMA, "group_by": self.group_by, "groups": self.groups,
+        return jsonable({"schema": SCHEMA, "group_by": self.group_by, "groups": self.groups,
                           "runs": self.runs, "disagreements": self.disagreements})
 
     def to_json(self) -> str:
@@ -234,7 +234,7 @@ def _scoring_cfg(summary: Mapping[str, Any], override: ScoringConfig | None) -> 
     return ScoringConfig()
 
 
-def _read_table(path: Path) -> pd.DataFrame:
+def read_table(path: Path) -> pd.DataFrame:
     try:
         return pd.read_parquet(path)
     except Exception as err:  # pyarrow raises several unrelated types for a bad file
@@ -252,7 +252,7 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
     for tracker, table_path in run.tables.items():
         if trackers and tracker not in trackers:
             continue
-        df = _read_table(table_path)
+        df = read_table(table_path)
         missing = {"stamp_ns"} - set(df.columns)
         if missing:
             raise OutputError(f"missing column(s) {sorted(missing)}", path=table_path)

@@ -174,7 +174,7 @@ def _cum_path_m(x: FloatArray, y: FloatArray) -> FloatArray:
     return np.cumsum(seg)
 
 
-def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+def runs_of(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Maximal runs of True as (first, last) indices, inclusive."""
     if not mask.any():
         return []
@@ -231,7 +231,7 @@ def _apply_annotations(
             })
     # Truth false-positive episodes that no annotation touches.
     any_mark = marks["false_positive"] | marks["lost"] | marks["ok"]
-    for a, b in _runs(cls == FALSE_POSITIVE):
+    for a, b in runs_of(cls == FALSE_POSITIVE):
         if not any_mark[a:b + 1].any():
             disagreements.append({
                 "t_ns": int(stamps[a]), "t_end_ns": int(stamps[b]), "annotation_id": None,
@@ -270,14 +270,14 @@ class RunScore:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN becomes None)."""
-        return _jsonable(asdict(self))
+        return jsonable(asdict(self))
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
     if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, float | np.floating):
@@ -301,7 +301,7 @@ def _run_end(cls: npt.NDArray[np.object_], stamps: npt.NDArray[np.int64],
     scored_rows = np.flatnonzero(cls != UNSCORED)
     first_long_lost = n
     timeout_ns = lost_timeout_s * 1e9
-    for a, b in _runs(cls[scored_rows] == LOST):
+    for a, b in runs_of(cls[scored_rows] == LOST):
         ra, rb = int(scored_rows[a]), int(scored_rows[b])
         if stamps[rb] - stamps[ra] > timeout_ns:
             first_long_lost = ra
@@ -333,7 +333,7 @@ def _continuous(cls: npt.NDArray[np.object_], err: FloatArray, stamps: npt.NDArr
         "share_false_positive": float(np.mean(c == FALSE_POSITIVE)) if n else math.nan,
         "share_lost": float(np.mean(c == LOST)) if n else math.nan,
     }
-    fp_eps = _runs(c == FALSE_POSITIVE)
+    fp_eps = runs_of(c == FALSE_POSITIVE)
     out["fp_episodes"] = len(fp_eps)
     out["fp_episodes_per_min"] = len(fp_eps) / (duration_s / 60.0) if duration_s > 0 else math.nan
     with_est = np.isin(c, (CORRECT, FALSE_POSITIVE))
@@ -343,7 +343,7 @@ def _continuous(cls: npt.NDArray[np.object_], err: FloatArray, stamps: npt.NDArr
         out[key] = float(np.mean(e <= r)) if has_truth_err and e.size else math.nan
     out["median_error_correct_m"] = (_median(err[scored][c == CORRECT]) if has_truth_err
                                      else math.nan)
-    locks = _runs(c == CORRECT)
+    locks = runs_of(c == CORRECT)
     best_s, best_m = 0.0, 0.0
     for a, b in locks:
         ra, rb = scored[a], scored[b]
@@ -359,6 +359,43 @@ def _continuous(cls: npt.NDArray[np.object_], err: FloatArray, stamps: npt.NDArr
     return out
 
 
+def _classes(df: pd.DataFrame, cfg: ScoringConfig, tracker: str,
+             annotations: Sequence[AnnotationEvent],
+             ) -> tuple[pd.DataFrame, npt.NDArray[np.object_], str, list[dict[str, Any]]]:
+    """(classified table, effective classes, source, disagreements) of a table in stamp order."""
+    events = [ev for ev in annotations
+              if str(ev.kind) in SCORING_KINDS and _event_tracker_matches(ev, tracker)]
+    table = classify_table(df, cfg)
+    cls = table["frame_class"].to_numpy(dtype=object)
+    has_truth = bool((cls != UNSCORED).any())
+    if not has_truth and not events:
+        return table, cls, "none", []
+    source = "truth+annotations" if has_truth and events else ("truth" if has_truth
+                                                                else "annotations")
+    disagreements: list[dict[str, Any]] = []
+    if events:
+        has_est = np.isfinite(_col(table, "odom_x_m")) | np.isfinite(_col(table, "target_x_m"))
+        stamps = table["stamp_ns"].to_numpy(dtype=np.int64)
+        cls, disagreements = _apply_annotations(cls, has_est, stamps, events)
+    return table, cls, source, disagreements
+
+
+def effective_classes(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
+                      annotations: Sequence[AnnotationEvent] = ()) -> npt.NDArray[np.object_]:
+    """The per-frame classes scoring uses (truth, then annotations on truth-free frames).
+
+    In ``df``'s row order; all ``unscored`` when the run is unscored.
+    """
+    if len(df) == 0:
+        return np.zeros(0, dtype=object)
+    order = np.argsort(df["stamp_ns"].to_numpy(dtype=np.int64), kind="stable")
+    sorted_df = df.iloc[order].reset_index(drop=True)
+    _, cls, _, _ = _classes(sorted_df, cfg, tracker, annotations)
+    out = np.empty(len(df), dtype=object)
+    out[order] = cls
+    return out
+
+
 def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
               annotations: Sequence[AnnotationEvent] = ()) -> RunScore:
     """Score one tracker's per-frame table by the paper's protocol plus the continuous metrics.
@@ -367,24 +404,15 @@ def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
     (any trackers; those for ``tracker`` or ``"*"`` are used) class the truth-free frames.
     """
     df = df.sort_values("stamp_ns", kind="stable").reset_index(drop=True) if len(df) else df
-    events = [ev for ev in annotations
-              if str(ev.kind) in SCORING_KINDS and _event_tracker_matches(ev, tracker)]
     if len(df) == 0:
         return RunScore(False, "none", dict(_UNSCORED_PAPER), {}, note="the table has no frames")
-    table = classify_table(df, cfg)
-    cls = table["frame_class"].to_numpy(dtype=object)
-    err = table["error_m"].to_numpy(dtype=float)
-    stamps = table["stamp_ns"].to_numpy(dtype=np.int64)
-    has_truth = bool((cls != UNSCORED).any())
-    if not has_truth and not events:
+    table, cls, source, disagreements = _classes(df, cfg, tracker, annotations)
+    if source == "none":
         return RunScore(False, "none", dict(_UNSCORED_PAPER), {},
                         note="no truth and no annotations: unscored, left out of mu")
-    source = "truth+annotations" if has_truth and events else ("truth" if has_truth
-                                                                else "annotations")
-    disagreements: list[dict[str, Any]] = []
-    if events:
-        has_est = np.isfinite(_col(table, "odom_x_m")) | np.isfinite(_col(table, "target_x_m"))
-        cls, disagreements = _apply_annotations(cls, has_est, stamps, events)
+    err = table["error_m"].to_numpy(dtype=float)
+    stamps = table["stamp_ns"].to_numpy(dtype=np.int64)
+    has_truth = "truth" in source
     robot_cum = _cum_path_m(_col(table, "robot_x_m"), _col(table, "robot_y_m"))
     if has_truth:
         dist_cum = _cum_path_m(_col(table, "truth_x_m"), _col(table, "truth_y_m"))

@@ -93,10 +93,10 @@ def score(
         typer.echo(corpus.to_json(), nl=False)
         return
     if as_csv:
-        from replay.scoring import _jsonable
+        from replay.scoring import jsonable
 
         rows = corpus.runs if runs else _groups_rows(corpus)
-        typer.echo(_to_csv(_jsonable(rows)), nl=False)
+        typer.echo(_to_csv(jsonable(rows)), nl=False)
         return
     console = Console(soft_wrap=True)
     table = Table(show_edge=False, pad_edge=False)

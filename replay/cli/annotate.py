@@ -1,0 +1,168 @@
+"""``replay annotate add|list|remove|suggest``: the sidecar annotation file of a recording.
+
+Times (``--at``, ``--until``) are seconds from the recording's start (its first message, as for
+``replay run --start``), or absolute nanoseconds on the frame-stamp clock written ``<int>ns``
+(or a bare integer of 16 digits or more), as the Rerun ``ros_time`` timeline shows them.
+A malformed annotation file is reported (exit 2) and never overwritten; a file made for other
+recording bytes is refused unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from replay.annotations import (
+    AnnotationEvent,
+    Kind,
+    add_annotations,
+    load_annotations,
+    new_event,
+    parse_time_ns,
+    remove_annotation,
+    sidecar_path,
+)
+from replay.cli.common import handle_errors
+from replay.errors import ConfigError, OutputError
+
+annotate_app = typer.Typer(help="Add, list, remove and suggest annotations of a recording.",
+                           no_args_is_help=True)
+
+RecordingArg = Annotated[Path, typer.Argument(help="The recording (bag file or bag folder).")]
+ForceOpt = Annotated[bool, typer.Option(
+    "--force", help="Write even if the file was made for other recording bytes.")]
+ConfigOpt = Annotated[Path | None, typer.Option(
+    "--config", help="TOML config (topics) for opening the recording.", show_default=False)]
+
+
+def recording_start_ns(recording: Path, config: Path | None = None) -> int:
+    """The recording's first-message time: ``open_frames(...).meta.start_ns``."""
+    from replay.config import load_config
+    from replay.frames import open_frames
+
+    cfg = load_config(config)
+    with open_frames(recording, cfg.frames) as stream:
+        return int(stream.meta.start_ns)
+
+
+def _row(ev: AnnotationEvent, start_ns: int | None) -> list[str]:
+    def t(v: int | None) -> str:
+        if v is None:
+            return "-"
+        return f"{(v - start_ns) / 1e9:.3f}" if start_ns is not None else f"{v}ns"
+
+    return [ev.id, ev.tracker, str(ev.kind), t(ev.t_ns), t(ev.t_end_ns), ev.source, ev.note]
+
+
+@annotate_app.command("add")
+@handle_errors
+def add(
+    path: RecordingArg,
+    tracker: Annotated[str, typer.Option("--tracker", "-t", help="Tracker name, or * for all.")],
+    at: Annotated[str, typer.Option("--at", help="Time: seconds from the start, or <int>ns.")],
+    kind: Annotated[Kind, typer.Option("--kind", help="What happened.")] = Kind.FALSE_POSITIVE,
+    until: Annotated[str | None, typer.Option(
+        "--until", help="End of a span (same units as --at).", show_default=False)] = None,
+    note: Annotated[str, typer.Option("--note", help="Free text.")] = "",
+    force: ForceOpt = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Add one event (a moment, or a span with --until)."""
+    start_ns = recording_start_ns(path, config)
+    t_ns = parse_time_ns(at, start_ns)
+    t_end = None if until is None else parse_time_ns(until, start_ns)
+    ev = new_event(tracker, kind, t_ns, t_end, note=note, source="cli")
+    add_annotations(path, [ev], force=force)
+    typer.echo(f"added {ev.id} ({ev.kind} for {ev.tracker} at {(t_ns - start_ns) / 1e9:.3f} s) "
+               f"to {sidecar_path(path)}")
+
+
+@annotate_app.command("list")
+@handle_errors
+def list_(
+    path: RecordingArg,
+    tracker: Annotated[str | None, typer.Option(
+        "--tracker", "-t", help="Only this tracker's events.", show_default=False)] = None,
+    kind: Annotated[Kind | None, typer.Option(
+        "--kind", help="Only this kind.", show_default=False)] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the events as JSON.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """List the events (times in seconds from the recording start)."""
+    events = [e for e in load_annotations(path)
+              if (tracker is None or e.tracker == tracker) and (kind is None or e.kind == kind)]
+    if as_json:
+        typer.echo(json.dumps([e.to_dict() for e in events], indent=2))
+        return
+    start_ns = recording_start_ns(path, config) if events else None
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("id", "tracker", "kind", "from s", "to s", "source", "note"):
+        table.add_column(col)
+    for e in events:
+        table.add_row(*_row(e, start_ns))
+    Console(soft_wrap=True).print(table)
+    typer.echo(f"{len(events)} event(s) in {sidecar_path(path)}")
+
+
+@annotate_app.command("remove")
+@handle_errors
+def remove(
+    path: RecordingArg,
+    event_id: Annotated[str, typer.Argument(help="Event id (a unique prefix will do).")],
+    force: ForceOpt = False,
+) -> None:
+    """Remove one event by id (the previous file is kept as .bak)."""
+    ev = remove_annotation(path, event_id, force=force)
+    typer.echo(f"removed {ev.id} ({ev.kind} for {ev.tracker})")
+
+
+@annotate_app.command("suggest")
+@handle_errors
+def suggest(
+    run_dir: Annotated[Path, typer.Argument(help="A runs/<recording>/ folder.")],
+    recording: Annotated[Path | None, typer.Option(
+        "--recording", help="The recording (default: the one in summary.json).",
+        show_default=False)] = None,
+    dry_run: Annotated[bool, typer.Option(
+        "--dry-run", help="Print the candidates, write nothing.")] = False,
+    force: ForceOpt = False,
+) -> None:
+    """Propose ``candidate`` events (jumps, n5 = 1, rho spikes, trackers disagreeing)."""
+    from replay.corpus import find_runs
+    from replay.suggest import suggest_run
+
+    candidates = suggest_run(run_dir)
+    runs = find_runs(run_dir)
+    if recording is None:
+        recording = runs[0].recording_path if runs else None
+    t0 = None
+    if runs and runs[0].tables:
+        from replay.corpus import read_table
+
+        t0 = int(read_table(next(iter(runs[0].tables.values())))["stamp_ns"].min())
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("id", "tracker", "kind", "from s", "to s", "source", "note"):
+        table.add_column(col)
+    for e in candidates:
+        table.add_row(*_row(e, t0))
+    Console(soft_wrap=True).print(table)
+    if dry_run:
+        typer.echo(f"{len(candidates)} candidate(s); nothing written (--dry-run)")
+        return
+    if recording is None:
+        raise ConfigError("no recording known for this run: pass --recording")
+    if not recording.exists():
+        raise OutputError("the run's recording is not there: pass --recording", path=recording)
+    before = len(load_annotations(recording))
+    after = add_annotations(recording, candidates, force=force, skip_existing=True)
+    typer.echo(f"{len(after) - before} new candidate(s) written to {sidecar_path(recording)} "
+               f"({len(candidates)} found)")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(annotate_app, name="annotate")
