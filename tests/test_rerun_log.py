@@ -244,3 +244,36 @@ def test_rho_classes_split_at_the_thresholds() -> None:
     assert ["re-init" in lab for lab in labels] == [True, True, False, False, False, False]
     assert ["accepted (<" in lab for lab in labels] == [False, False, True, True, False, False]
     assert ["rejected" in lab for lab in labels] == [False] * 4 + [True, True]
+
+
+def test_replay_run_writes_an_rrd_that_matches_the_tables(tmp_path: Path) -> None:
+    import pandas as pd
+    from synth import SynthSpec, write_recording
+    from typer.testing import CliRunner
+
+    from replay.cli import app
+
+    rec = write_recording(tmp_path / "walk.mcap", SynthSpec(duration_s=3.0)).path
+    rrd_path = tmp_path / "walk.rrd"
+    result = CliRunner().invoke(app, ["run", str(rec), "--out", str(tmp_path / "runs"),
+                                      "--rrd", str(rrd_path)])
+    assert result.exit_code == 0, result.output
+    out = Rrd(rrd_path)
+    assert [p for p in entity_paths(TRACKERS) if f"/{p}" not in out.chunks] == []
+    table = pd.read_parquet(tmp_path / "runs" / "walk" / "alg1.parquet")
+    rho = table.dropna(subset=["min_rho"])
+    assert [v[0] for v in out.column("/metrics/alg1/rho", ":scalars")] == pytest.approx(
+        rho["min_rho"].tolist())
+    counts = [len(p) for p in out.column("/lrf/alg1/candidates", ":positions")]
+    assert len(counts) == len(table)
+    k = ReplayConfig().tracker("alg1").K
+    # K candidates around psi_prev after a tracking frame; K around each object while searching.
+    assert all(c % k == 0 for c in counts)
+    after_tracking = table["state"].shift() == "tracking"
+    assert after_tracking.any()
+    assert {c for c, t in zip(counts, after_tracking, strict=True) if t} == {k}
+    fmt = out.column("/lrf/image", "Image:format")[0][0]
+    assert (fmt["width"], fmt["height"]) == (500, 500)
+    blob = out.column("/camera/image", ":blob")[0]
+    assert cv2.imdecode(np.frombuffer(bytes(blob[0]), np.uint8), cv2.IMREAD_COLOR).shape == \
+        (480, 640, 3)
