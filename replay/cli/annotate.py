@@ -59,6 +59,15 @@ def _row(ev: AnnotationEvent, start_ns: int | None) -> list[str]:
     return [ev.id, ev.tracker, str(ev.kind), t(ev.t_ns), t(ev.t_end_ns), ev.source, ev.note]
 
 
+def _print_events(events: list[AnnotationEvent], start_ns: int | None) -> None:
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("id", "tracker", "kind", "from s", "to s", "source", "note"):
+        table.add_column(col)
+    for e in events:
+        table.add_row(*_row(e, start_ns))
+    Console(soft_wrap=True).print(table)
+
+
 @annotate_app.command("add")
 @handle_errors
 def add(
@@ -99,13 +108,7 @@ def list_(
     if as_json:
         typer.echo(json.dumps([e.to_dict() for e in events], indent=2))
         return
-    start_ns = recording_start_ns(path, config) if events else None
-    table = Table(show_edge=False, pad_edge=False)
-    for col in ("id", "tracker", "kind", "from s", "to s", "source", "note"):
-        table.add_column(col)
-    for e in events:
-        table.add_row(*_row(e, start_ns))
-    Console(soft_wrap=True).print(table)
+    _print_events(events, recording_start_ns(path, config) if events else None)
     typer.echo(f"{len(events)} event(s) in {sidecar_path(path)}")
 
 
@@ -145,12 +148,7 @@ def suggest(
         from replay.corpus import read_table
 
         t0 = int(read_table(next(iter(runs[0].tables.values())))["stamp_ns"].min())
-    table = Table(show_edge=False, pad_edge=False)
-    for col in ("id", "tracker", "kind", "from s", "to s", "source", "note"):
-        table.add_column(col)
-    for e in candidates:
-        table.add_row(*_row(e, t0))
-    Console(soft_wrap=True).print(table)
+    _print_events(candidates, t0)
     if dry_run:
         typer.echo(f"{len(candidates)} candidate(s); nothing written (--dry-run)")
         return
