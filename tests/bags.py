@@ -48,6 +48,7 @@ class BagSpec:
     clock_offset_s: float = 0.0  # header stamps minus log times
     extra_topics: dict[str, str] = field(default_factory=dict)
     legacy_tf: bool = False
+    noisy_images: bool = False  # incompressible pixels, so recordings span several chunks
 
 
 def person_ranges(i: int) -> np.ndarray:
@@ -146,6 +147,8 @@ def tiago_bag(path: Path, fmt: BagFormat = BagFormat.MCAP, spec: BagSpec | None 
             for i in range(round(s.duration_s * s.image_hz)):
                 t = T0_NS + int(i * NS / s.image_hz) + int(s.image_offset_ms * 1e6) + 1000
                 bgr = image_array(i, s.image_size)
+                if s.noisy_images:
+                    bgr = np.random.default_rng(i).integers(0, 255, bgr.shape, dtype=np.uint8)
                 if compressed:
                     ok, buf = cv2.imencode(".jpg" if s.image == "jpeg" else ".png", bgr)
                     assert ok

@@ -65,6 +65,10 @@ register_format(Format("db3", _is_file(".db3"), Ros2Source))
 register_format(Format("mcap", _is_file(".mcap"), McapSource))
 
 
+#: File magic for recordings whose name has an unexpected suffix.
+MAGICS: dict[bytes, Callable[[Path], Source]] = {b"#ROSBAG": Ros1Source, b"\x89MCAP": McapSource}
+
+
 def source_for(path: str | Path) -> Source:
     """The (unopened) source for ``path``; use it as a context manager to open it."""
     p = Path(path)
@@ -73,6 +77,12 @@ def source_for(path: str | Path) -> Source:
     for fmt in FORMATS:
         if fmt.matches(p):
             return fmt.source(p)
+    if p.is_file():
+        with p.open("rb") as f:
+            head = f.read(8)
+        for magic, source in MAGICS.items():
+            if head.startswith(magic):
+                return source(p)
     if p.is_dir():
         raise SourceError(f"not a recording: folder without metadata.yaml ({RECORDING_HINT})",
                           path=p)

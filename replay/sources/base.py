@@ -67,7 +67,8 @@ class ReadStats:
 
 
 def guarded(
-    path: Path, it: Iterator[tuple[Conn, int, bytes]], stats: ReadStats, start_ns: int
+    path: Path, it: Iterator[tuple[Conn, int, bytes]], stats: ReadStats, start_ns: int,
+    *, quiet: bool = False,
 ) -> Iterator[tuple[Conn, int, bytes]]:
     """Yield from a library iterator; a failure mid-way is a truncation, never a traceback.
 
@@ -86,8 +87,9 @@ def guarded(
             raise SourceError(f"cannot read messages ({_describe(err)})", path=path) from err
         stats.stopped = _describe(err)
         after_s = ((stats.last_log_ns or start_ns) - start_ns) / NS
-        log.warning("%s: truncated after %.1f s (%d messages); read what was there (%s)",
-                    path, after_s, stats.messages, stats.stopped)
+        if not quiet:  # the reader already warned when it opened the file
+                log.warning("%s: truncated after %.1f s (%d messages); read what was there (%s)",
+                        path, after_s, stats.messages, stats.stopped)
 
 
 def _describe(err: BaseException) -> str:
@@ -163,7 +165,8 @@ class Source:
         if not chosen:
             return iter(())
         self.stats = ReadStats()
-        return guarded(self.path, self._iter(chosen), self.stats, self.start_ns)
+        return guarded(self.path, self._iter(chosen), self.stats, self.start_ns,
+                       quiet=self.truncated is not None)
 
     def _iter(self, conns: list[Conn]) -> Iterator[tuple[Conn, int, bytes]]:
         raise NotImplementedError
