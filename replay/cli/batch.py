@@ -47,7 +47,7 @@ def unit_progress(console: Console, label: str) -> Iterator[tuple[Any, Any]]:
     progress = _progress(console)
     task = progress.add_task(label, total=None)
 
-    def on_start(to_run: int, cached: int) -> None:
+    def on_start(to_run: int, cached: int, label: str = label) -> None:
         desc = f"{label} ({cached} cached)" if cached else label
         progress.reset(task, total=to_run, description=desc)
 
@@ -150,7 +150,8 @@ def register(app: typer.Typer) -> None:
     def protocol(
         out: OutDir,
         runs: Annotated[int, typer.Option(
-            "--runs", min=1, help="Runs per speed and clothing... see below.")] = 100,
+            "--runs", min=1, help="Recordings per speed and clothing, as `replay sim --suite "
+            "paper --runs` counts them (50: the paper's 100 per speed).")] = 50,
         duration_s: Annotated[float | None, typer.Option(
             "--duration-s", help="Cut each simulated run to this many seconds.")] = None,
         workers: Workers = None,
@@ -159,21 +160,25 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """The paper's protocol: simulate the paper suite, run alg1 and mil, write Table 1.
 
-        The full protocol (400 runs: 100 per speed, as in the paper) is `replay protocol --out DIR`.
+        The full protocol (100 runs per speed for each tracker, 400 in all, as in the paper) is
+        `replay protocol --out DIR`; a CI-sized one is `--runs 2 --duration-s 30`. Resumable:
+        finished recordings and units are kept in DIR. Writes DIR/protocol.md and DIR/report/.
         """
         from replay.protocol import run_protocol
 
         console = Console(stderr=True)
         executor = _executor(workers, ray)
         try:
-            with unit_progress(console, "runs") as (on_start, on_outcome):
+            with unit_progress(console, "simulate") as (on_start, on_outcome):
                 result = run_protocol(out, runs=runs, duration_s=duration_s, seed=seed,
                                       executor=executor, on_start=on_start,
-                                      on_outcome=on_outcome, console=console)
+                                      on_outcome=on_outcome)
         finally:
             executor.close()
         typer.echo(result.markdown)
         typer.echo(f"report: {result.report_dir}")
+        if result.errors:
+            raise typer.Exit(EXIT_BAD_INPUT)
 
 
 def _sweep(paths: list[str], space: Path, cfg: Any, out: Path, executor: Any,
