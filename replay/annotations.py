@@ -297,33 +297,87 @@ def parse_time_ns(text: str, start_ns: int) -> int:
         raise AnnotationError(f"bad time {text!r}: use seconds from the start or <int>ns") from err
 
 
+@dataclass
+class ViewerCursor:
+    """The time cursor and selection of a Rerun notebook viewer, fed by ``Viewer.on_event``.
+
+    ``rerun.notebook.TimeUpdateEvent`` carries only ``time``; the timeline comes from the last
+    ``TimelineChangeEvent``. On the ``ros_time`` timeline ``time`` is nanoseconds since the epoch
+    (a float); on the ``frame`` timeline it is the frame index, mapped to a stamp through
+    ``frame_stamps_ns`` (a run table's ``stamp_ns`` column).
+    """
+
+    timeline: str = "ros_time"
+    time: float | None = None
+    frame_stamps_ns: Sequence[int] = ()
+    selection: tuple[str, ...] = ()
+
+    def update(self, event: Any) -> None:
+        """Take in one viewer event (an ``rerun.notebook`` event object or a plain mapping)."""
+        get = _getter(event)
+        kind = get("type", None)
+        if get("timeline", None) is not None:
+            self.timeline = str(get("timeline", None))
+        if get("time", None) is not None and kind in (None, "time_update", "timeline_change"):
+            self.time = float(get("time", None))
+        if kind == "selection_change":
+            self.selection = tuple(
+                str(_getter(it)("entity_path", "")) for it in (get("items", None) or ())
+                if _getter(it)("entity_path", None))
+
+    def t_ns(self) -> int:
+        """The cursor as an absolute stamp in ns; AnnotationError when it cannot be known."""
+        if self.time is None:
+            raise AnnotationError("the viewer has not reported a time cursor yet")
+        if self.timeline == "frame":
+            i = round(self.time)
+            if not 0 <= i < len(self.frame_stamps_ns):
+                raise AnnotationError(f"frame {i} is outside the run's {len(self.frame_stamps_ns)}"
+                                      " frames")
+            return int(self.frame_stamps_ns[i])
+        if self.timeline != "ros_time":
+            raise AnnotationError(f"the time cursor is on timeline {self.timeline!r}; "
+                                  "switch to ros_time or frame")
+        if abs(self.time) < 1e12:  # seconds, as some viewer versions report
+            return round(self.time * 1e9)
+        return round(self.time)
+
+    def selected_tracker(self, trackers: Sequence[str]) -> str | None:
+        """A tracker named in the selected entity paths (``world/<t>/...``, ``lrf/<t>/...``)."""
+        for path in self.selection:
+            for part in path.strip("/").split("/"):
+                if part in trackers:
+                    return part
+        return None
+
+    def mark(self, recording: Path, *, tracker: str, kind: Kind | str = Kind.FALSE_POSITIVE,
+             note: str = "", force: bool = False) -> AnnotationEvent:
+        """Save an annotation at the cursor through :func:`add_annotations`."""
+        ev = new_event(tracker, kind, self.t_ns(), note=note, source="notebook")
+        add_annotations(Path(recording), [ev], force=force)
+        return ev
+
+
+def _getter(obj: Any) -> Callable[[str, Any], Any]:
+    def get(key: str, default: Any = None) -> Any:
+        if isinstance(obj, Mapping):
+            return obj.get(key, default)
+        return getattr(obj, key, default)
+
+    return get
+
+
 def mark_from_viewer_event(recording: Path, event: Any, *, tracker: str,
                            kind: Kind | str = Kind.FALSE_POSITIVE, note: str = "",
                            timeline: str = "ros_time", force: bool = False) -> AnnotationEvent:
-    """Save an annotation at the time cursor of a Rerun notebook viewer event.
+    """Save an annotation at the time carried by one Rerun notebook viewer event.
 
-    ``event`` is what ``rerun.notebook.Viewer.on_event`` hands its callback (a ``TimeUpdate`` /
-    ``TimelineChange`` / selection event, or a plain mapping with ``time`` and optionally
-    ``timeline``). Times on the ``ros_time`` timeline are nanoseconds (``float`` seconds are also
-    accepted as they come from some viewer versions).
+    ``event`` is what ``rerun.notebook.Viewer.on_event`` hands its callback (a
+    ``TimeUpdateEvent`` or ``TimelineChangeEvent``), or a mapping with ``time`` and optionally
+    ``timeline``; ``timeline`` says which timeline the time is on when the event does not.
     """
-    t_ns = viewer_event_time_ns(event, timeline=timeline)
-    ev = new_event(tracker, kind, t_ns, note=note, source="notebook")
-    add_annotations(Path(recording), [ev], force=force)
-    return ev
-
-
-def viewer_event_time_ns(event: Any, *, timeline: str = "ros_time") -> int:
-    """The time cursor (ns) carried by a viewer event; AnnotationError when it has none."""
-    get = event.get if isinstance(event, Mapping) else (lambda k, d=None: getattr(event, k, d))
-    tl = get("timeline", None) or get("timeline_name", None)
-    t = get("time", None)
-    if t is None:
-        t = get("time_ns", None)
-    if t is None:
+    cursor = ViewerCursor(timeline=timeline)
+    cursor.update(event)
+    if cursor.time is None:
         raise AnnotationError("the viewer event carries no time cursor")
-    if tl is not None and str(tl) != timeline:
-        raise AnnotationError(f"the time cursor is on timeline {tl!r}, expected {timeline!r}")
-    if isinstance(t, float) and abs(t) < 1e12:  # seconds
-        return round(t * 1e9)
-    return int(t)
+    return cursor.mark(recording, tracker=tracker, kind=kind, note=note, force=force)

@@ -13,6 +13,7 @@ from runs_synth import NS, T0_NS, make_table, write_run
 from replay.annotations import (
     AnnotationEvent,
     Kind,
+    ViewerCursor,
     add_annotations,
     load_annotations,
     mark_from_viewer_event,
@@ -178,9 +179,33 @@ def test_mark_from_viewer_event(recording: Path, event) -> None:
 def test_mark_from_viewer_event_needs_a_time(recording: Path) -> None:
     with pytest.raises(AnnotationError, match="no time"):
         mark_from_viewer_event(recording, {"type": "selection_change"}, tracker="mil")
-    with pytest.raises(AnnotationError, match="timeline"):
+    with pytest.raises(AnnotationError, match="timeline 'log_tick'"):
+        mark_from_viewer_event(recording, {"time": 5, "timeline": "log_tick"}, tracker="mil")
+    with pytest.raises(AnnotationError, match="outside"):
         mark_from_viewer_event(recording, {"time": 5, "timeline": "frame"}, tracker="mil")
     assert not sidecar_path(recording).exists()
+
+
+def test_viewer_cursor_follows_timeline_time_and_selection(recording: Path) -> None:
+    from rerun.notebook import (
+        EntitySelectionItem,
+        SelectionChangeEvent,
+        TimelineChangeEvent,
+        TimeUpdateEvent,
+    )
+
+    base = {"application_id": "replay", "recording_id": "r", "segment_id": None}
+    stamps = [T0_NS + i * NS // 10 for i in range(50)]
+    cursor = ViewerCursor(frame_stamps_ns=stamps)
+    cursor.update(TimelineChangeEvent(**base, timeline="frame", time=3.0))
+    cursor.update(TimeUpdateEvent(**base, time=12.0))
+    assert cursor.t_ns() == stamps[12]
+    cursor.update(SelectionChangeEvent(**base, items=[EntitySelectionItem("world/mil/estimate")]))
+    assert cursor.selected_tracker(["alg1", "mil"]) == "mil"
+    cursor.update(TimelineChangeEvent(**base, timeline="ros_time", time=float(stamps[7])))
+    ev = cursor.mark(recording, tracker="mil")
+    assert ev.t_ns == stamps[7]
+    assert load_annotations(recording) == [ev]
 
 
 # --------------------------------------------------------------------------- suggestions
