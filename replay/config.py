@@ -143,6 +143,9 @@ class Alg1Config:
     person_width_m: float = 0.5
     person_height_m: float = 1.0
     ego_motion: bool = False
+    #: H-S histograms count every hist_stride_px-th pixel of a crop in both directions (1 = all).
+    #: 2 keeps alg1 within DESIGN 13's budget; the correlations move by about 0.01.
+    hist_stride_px: int = 2
 
     def __post_init__(self) -> None:
         _check(self.K >= 1, "K must be >= 1")
@@ -154,6 +157,7 @@ class Alg1Config:
         _check(all(v >= 0 for v in self.lambdas), "lambda_i must be >= 0")
         _check(self.person_width_m > 0 and self.person_height_m > 0, "person size must be > 0")
         _check(self.line_min_px >= 2, "line_min_px must be >= 2")
+        _check(self.hist_stride_px >= 1, "hist_stride_px must be >= 1")
 
     @property
     def lambdas(self) -> tuple[float, ...]:

@@ -141,7 +141,7 @@ class Alg1Tracker:
         cfg = self._cfg
         self._img = lrf_image(frame.scan, cfg.lrf)
         bgr = image_bgr(frame)
-        self._hs = HsImage(bgr) if bgr is not None else None
+        self._hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None
         pose, self._pose = self._pose, frame.pose
         if self._state == State.INIT:
             return self._initialise(frame, bgr)

@@ -126,19 +126,22 @@ class HsImage:
     """A camera image as one H-S bin index per pixel, converted once per frame.
 
     The 960-bin histogram of any box is then a one-channel calcHist over the index crop, which
-    is bin for bin the 30 x 32 histogram of ``hs_hist`` but about twice as fast; alg1 needs one
-    per candidate.
+    is bin for bin the 30 x 32 histogram of ``hs_hist``; alg1 needs one per candidate. With
+    ``stride`` s > 1 only the pixels whose row and column are multiples of s are counted (s^2
+    times fewer), which keeps K histograms per frame within DESIGN 13's budget.
     """
 
-    def __init__(self, bgr: ImageArray) -> None:
-        hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+    def __init__(self, bgr: ImageArray, stride: int = 1) -> None:
+        hsv = cv2.cvtColor(bgr[::stride, ::stride], cv2.COLOR_BGR2HSV)
         self.bins = _H_BIN[hsv[:, :, 0]] + _S_BIN[hsv[:, :, 1]]
-        self.height, self.width = self.bins.shape
+        self.stride = stride
 
     def hist(self, box: Box | tuple[int, int, int, int]) -> Hist:
         """The normalised H-S histogram of the crop ``box`` = (x, y, w, h), shaped (30, 32)."""
         x, y, w, h = box.as_xywh() if isinstance(box, Box) else box
-        roi = self.bins[y : y + h, x : x + w]
+        s = self.stride
+        # Sampled pixels s*i inside [x, x + w): i from ceil(x / s) to ceil((x + w) / s).
+        roi = self.bins[-(-y // s) : -(-(y + h) // s), -(-x // s) : -(-(x + w) // s)]
         hist = cv2.calcHist([roi], [0], None, [HIST_BINS[0] * HIST_BINS[1]], [0, 960])
         return _normalise(hist.reshape(HIST_BINS))
 
