@@ -1,0 +1,92 @@
+"""``replay sim SCENARIO.toml | --suite paper|hard ... --out DIR``: write simulated recordings."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+)
+
+from replay.cli.common import handle_errors
+from replay.errors import ScenarioError
+from replay.sim.scenario import OutputFormat, Scenario, load_scenario
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("sim")
+    @handle_errors
+    def sim_cmd(
+        scenario: Annotated[Path | None, typer.Argument(help="A scenario TOML (docs/scenarios.md)."
+                                                        )] = None,
+        out: Annotated[Path, typer.Option("--out", help="Folder for the recordings.")] = Path(
+            "recordings"),
+        suite: Annotated[str | None, typer.Option(
+            "--suite", help="paper (speed x clothing, --runs each) or hard (one per case).")
+        ] = None,
+        runs: Annotated[int, typer.Option("--runs", min=1, help=(
+            "Recordings per scenario; for paper, per speed x clothing combination."))] = 1,
+        seed: Annotated[int | None, typer.Option("--seed", help="Seed (of the first run).")] = None,
+        duration_s: Annotated[float | None, typer.Option(
+            "--duration-s", min=0.1, help="Cut every scenario short (seconds).")] = None,
+        fmt: Annotated[str | None, typer.Option("--format", help="mcap | sqlite3 | ros1.")] = None,
+        camera_hz: Annotated[float | None, typer.Option("--camera-hz", help="10 or 30.")] = None,
+    ) -> None:
+        """Simulate scenarios in PyBullet and write recordings with ground truth."""
+        from replay.sim.record import simulate
+        from replay.sim.suites import Suite
+        from replay.sim.suites import suite as suite_scenarios
+
+        if (scenario is None) == (suite is None):
+            raise ScenarioError("give either a SCENARIO.toml or --suite paper|hard")
+        if fmt is not None and fmt not in {f.value for f in OutputFormat}:
+            raise ScenarioError(f"--format {fmt!r} is not one of mcap, sqlite3, ros1")
+        if camera_hz is not None and camera_hz not in (10.0, 30.0):
+            raise ScenarioError(f"--camera-hz must be 10 or 30, got {camera_hz:g}")
+        if suite is not None:
+            if suite not in {s.value for s in Suite}:
+                raise ScenarioError(f"--suite {suite!r} is not one of paper, hard")
+            scenarios = list(suite_scenarios(suite, runs=runs, seed=seed or 0))
+        else:
+            assert scenario is not None
+            base = load_scenario(scenario)
+            first = base.seed if seed is None else seed
+            scenarios = [base] if runs == 1 and seed is None else [
+                dataclasses.replace(base, seed=first + i, name=f"{base.name}_s{first + i:03d}")
+                for i in range(runs)]
+        scenarios = [_override(sc, fmt, camera_hz) for sc in scenarios]
+        console = Console(stderr=True)
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("sim s"), TimeElapsedColumn(), console=console) as bar:
+            total = bar.add_task(f"{len(scenarios)} recording(s)", total=len(scenarios))
+            for sc in scenarios:
+                length = min(sc.duration_s, duration_s or sc.duration_s)
+                task = bar.add_task(sc.name, total=round(length))
+
+                def tick(t_s: float, _total: float, task: TaskID = task) -> None:
+                    bar.update(task, completed=round(t_s))
+
+                result = simulate(sc, out, duration_s=duration_s, progress=tick)
+                bar.update(task, completed=round(length))
+                bar.advance(total)
+                console.print(f"wrote {result.path} ({result.duration_s:.1f} s, "
+                              f"{result.scans} scans, {result.images} images)")
+
+    del sim_cmd
+
+
+def _override(sc: Scenario, fmt: str | None, camera_hz: float | None) -> Scenario:
+    if fmt is not None:
+        sc = dataclasses.replace(sc, format=OutputFormat(fmt))
+    if camera_hz is not None:
+        sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, rate_hz=camera_hz))
+    return sc

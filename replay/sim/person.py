@@ -1,0 +1,128 @@
+"""A walking person: the pybullet_data humanoid posed from the walk mocap, dressed per scenario.
+
+Facts used (DESIGN 12): ``humanoid/humanoid.urdf`` is Y-up, so it is loaded rotated +90 deg about
+x with ``URDF_MAINTAIN_LINK_ORDER`` (joint indices then follow the motion file); globalScaling
+0.27 gives about 1.7 m. The root is moved kinematically along the route, heading along it; the
+joints come from the mocap.
+
+Clothing:
+- ``trousers``: the legs are in the laser plane (two curves).
+- ``skirt``: a long garment, an elliptic truncated cone from the hips down to 5 cm, follows the
+  pelvis. The fabric drapes over the legs, so the legs under it leave the laser's collision
+  group: a laser at 10 cm sees one curve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle
+from replay.sim.scenario import Clothing, Person
+from replay.sim.world import GROUP_COVERED, SimWorld, quiet
+
+#: Link indices (URDF_MAINTAIN_LINK_ORDER) by body part.
+PELVIS, CHEST, HEAD = 0, 1, 2
+LEGS = (3, 4, 9, 10)  # hips (thighs) and knees (shins)
+FEET = (5, 11)
+ARMS = (6, 7, 12, 13)
+HANDS = (8, 14)
+#: The skirt at 1.7 m: top radius at the hips, elliptic hem (along, across the walk) at 5 cm.
+SKIRT_TOP_Z_M, SKIRT_HEM_Z_M = 0.92, 0.05
+SKIRT_TOP_R_M, SKIRT_HEM_R_M = (0.19, 0.16), (0.38, 0.28)
+SKIRT_SEGMENTS = 24
+HIDDEN_XYZ = (500.0, 500.0, -50.0)
+
+
+def _skirt_mesh(scale: float) -> tuple[list[list[float]], list[int]]:
+    """Vertices (top ring, then hem ring) and triangles of the skirt's side and top."""
+    verts: list[list[float]] = []
+    for z, (rx, ry) in ((SKIRT_TOP_Z_M, SKIRT_TOP_R_M), (SKIRT_HEM_Z_M, SKIRT_HEM_R_M)):
+        for k in range(SKIRT_SEGMENTS):
+            a = 2 * math.pi * k / SKIRT_SEGMENTS
+            verts.append([rx * scale * math.cos(a), ry * scale * math.sin(a), z * scale])
+    n = SKIRT_SEGMENTS
+    idx: list[int] = []
+    for k in range(n):
+        a, b, c, d = k, (k + 1) % n, n + k, n + (k + 1) % n
+        idx += [a, c, b, b, c, d]  # outward
+        idx += [a, b, c, b, d, c]  # and inward, so either side renders
+    for k in range(1, n - 1):
+        idx += [0, k, k + 1, 0, k + 1, k]
+    return verts, idx
+
+
+class SimPerson:
+    """One humanoid in a SimWorld; ``place`` poses it at a route point and walk phase."""
+
+    def __init__(self, world: SimWorld, person: Person, cycle: WalkCycle) -> None:
+        self.world = world
+        self.p = p = world.p
+        self.cid = world.cid
+        self.cycle = cycle
+        self.person = person
+        self.body_scale = person.height_m * SCALING_PER_M / MOCAP_SCALING
+        with quiet():
+            self.body = int(p.loadURDF(
+                "humanoid/humanoid.urdf", HIDDEN_XYZ, useFixedBase=True,
+                globalScaling=person.height_m * SCALING_PER_M,
+                flags=p.URDF_MAINTAIN_LINK_ORDER, physicsClientId=self.cid))
+        self.stride_m = cycle.stride_m * self.body_scale
+        colors = person.colors
+        skirt = person.clothing is Clothing.SKIRT
+        parts = {PELVIS: colors.bottom, CHEST: colors.top, HEAD: colors.skin}
+        parts.update(dict.fromkeys(ARMS, colors.top))
+        parts.update(dict.fromkeys(HANDS, colors.skin))
+        parts.update(dict.fromkeys(FEET, colors.shoes))
+        parts.update(dict.fromkeys(LEGS, colors.skin if skirt else colors.bottom))
+        for link, rgba in parts.items():
+            p.changeVisualShape(self.body, link, rgbaColor=rgba, physicsClientId=self.cid)
+        self.skirt: int | None = None
+        if skirt:
+            for link in (*LEGS, *FEET):
+                p.setCollisionFilterGroupMask(self.body, link, GROUP_COVERED, 0,
+                                              physicsClientId=self.cid)
+            verts, idx = _skirt_mesh(self.person.height_m / 1.7)
+            col = p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=self.cid)
+            vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx,
+                                      rgbaColor=colors.bottom, physicsClientId=self.cid)
+            self.skirt = int(p.createMultiBody(1.0, col, vis, HIDDEN_XYZ,
+                                               physicsClientId=self.cid))
+        self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))
+
+    def place(self, x: float, y: float, heading: float, s_m: float) -> tuple[float, float]:
+        """Pose the body with the pelvis over route point (x, y) after ``s_m`` metres walked.
+
+        Returns the ground point under the pelvis (the truth), which includes the mocap's
+        lateral sway.
+        """
+        p = self.p
+        pose = self.cycle.pose(s_m / self.stride_m, self.body_scale)
+        for joint, values in pose.joints:
+            p.resetJointStateMultiDof(self.body, joint, values, physicsClientId=self.cid)
+        c, s = math.cos(heading), math.sin(heading)
+        # the motion's lateral axis (z, Y-up) becomes -y after the +90 deg turn about x
+        gx, gy = x + s * pose.root_lateral_m, y - c * pose.root_lateral_m
+        yaw_q = p.getQuaternionFromEuler((0.0, 0.0, heading))
+        _, q = p.multiplyTransforms((0, 0, 0), yaw_q, (0, 0, 0), self._upright)
+        _, q = p.multiplyTransforms((0, 0, 0), q, (0, 0, 0), pose.root_xyzw)
+        p.resetBasePositionAndOrientation(self.body, (gx, gy, pose.root_height_m), q,
+                                          physicsClientId=self.cid)
+        if self.skirt is not None:
+            p.resetBasePositionAndOrientation(self.skirt, (gx, gy, 0.0), yaw_q,
+                                              physicsClientId=self.cid)
+        return gx, gy
+
+    def hide(self) -> None:
+        for body in (self.body, self.skirt):
+            if body is not None:
+                self.p.resetBasePositionAndOrientation(body, HIDDEN_XYZ, (0, 0, 0, 1),
+                                                       physicsClientId=self.cid)
+
+    def link_aabbs(self) -> np.ndarray:
+        """(L, 2, 3) world AABBs of every link (for tests and checks)."""
+        n = self.p.getNumJoints(self.body, physicsClientId=self.cid)
+        return np.array([self.p.getAABB(self.body, i, physicsClientId=self.cid)
+                         for i in range(-1, n)])
+
