@@ -347,3 +347,20 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
     rows.sort(key=lambda r: (r["tracker"], r["recording"]))
     return CorpusScore(group_by, rows, aggregate(rows, group_by), dis,
                        {t: pd.concat(v, ignore_index=True) for t, v in frames.items()})
+
+
+def ensure_run(recording: Path | None = None, trackers: Sequence[str] = ("alg1", "mil"), *,
+               runs_root: Path | None = None, cfg: ReplayConfig | None = None) -> RunFolder:
+    """The run folder of ``recording`` (default: the bundled sample), replaying it once with a
+    Rerun file when it has no tables yet. For notebooks that start from a recording."""
+    from replay.rerun_log import RerunSink
+    from replay.runner import run_folder, run_replay
+    from replay.samples import default_sample
+
+    cfg = cfg or ReplayConfig()
+    rec = Path(recording) if recording is not None else default_sample()
+    folder = run_folder(rec, cfg, runs_root)
+    if not all((folder / f"{t}.parquet").is_file() for t in trackers):
+        sink = RerunSink(rrd_path=folder / "replay.rrd", annotations=load_annotations(rec))
+        run_replay(rec, list(trackers), cfg, out_dir=runs_root, sinks=[sink])
+    return _load_folder(folder)
