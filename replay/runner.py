@@ -3,26 +3,19 @@
 Data flows one way: frames -> trackers -> scored steps -> sinks and per-frame tables -> scores ->
 ``summary.json`` (DESIGN 2, 11).
 
-Process isolation (DESIGN 6): OpenCV's TrackerMIL draws from a process-wide random state that
-``cv2.setRNGSeed`` does not reset, so a tracker's results would depend on what else ran in its
-process. Each tracker therefore runs over the recording in its own fresh process (spawn, one
-tracker per process). The worker opens the recording itself, steps every frame and streams its
-TrackSteps back in small batches through a bounded queue (memory stays flat). This process reads
-the same frames once, pairs every frame with each tracker's step, scores it and feeds the sinks.
-Two trackers thus also use two cores.
+Each tracker runs in its own fresh process by default (DESIGN 6; see replay.stepping); this
+process reads the same frames once, pairs every frame with each tracker's step, scores it and
+feeds the sinks and the table writers. Two trackers thus also use two cores.
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
-import importlib
 import logging
 import math
 import multiprocessing as mp
-import queue as queue_mod
 import time
-import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,16 +24,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-import replay.errors as errors_mod
 from replay import __version__
 from replay.annotations import load_annotations
-from replay.config import FramesConfig, ReplayConfig
-from replay.errors import ConfigError, ReplayError
+from replay.config import ReplayConfig
+from replay.errors import ConfigError
 from replay.frames import RecordingMeta, open_frames
 from replay.manifest import recording_hash
 from replay.rig import Rig
 from replay.scoring import classify_frame, score_run
 from replay.sinks import RunMeta, ScoredStep, Sink
+from replay.stepping import Job, LocalSteps, StepSource, WorkerSteps
 from replay.summary import build_summary, tracker_entry, write_summary
 from replay.table import TableWriter
 from replay.trackers.base import TrackStep
@@ -50,12 +43,6 @@ log = logging.getLogger("replay.runner")
 
 #: Default root of run folders: ``runs/<recording>/`` in the current directory.
 DEFAULT_OUT_ROOT = Path("runs")
-#: TrackSteps per message from a worker, and messages in flight per worker.
-BATCH_STEPS = 16
-QUEUE_BATCHES = 4
-#: How often a waiting parent checks that its workers are still alive, and when it gives up.
-POLL_S = 0.5
-STALL_S = 600.0
 
 Progress = Callable[[int, int | None], None]
 
@@ -108,162 +95,6 @@ def score_step(frame: Frame, step: TrackStep, rig: Rig, fp_radius_m: float) -> S
     return ScoredStep(step, None, error_m, frame_class)
 
 
-# ----------------------------------------------------------------------------- step sources
-
-
-@dataclass(frozen=True)
-class _Job:
-    """Everything a worker needs; plain picklable data (a ReplayConfig holds a mappingproxy)."""
-
-    path: str
-    tracker: str
-    module: str
-    frames: FramesConfig
-    config: Any
-    start_s: float | None
-    end_s: float | None
-
-
-def _quiet_reader_logs() -> None:
-    # The parent reads the same frames and reports their warnings once.
-    for name in ("replay.frames", "replay.sources", "replay.decode"):
-        logging.getLogger(name).setLevel(logging.ERROR)
-
-
-def _new_tracker(name: str, module: str) -> Any:
-    import replay.trackers as trackers
-
-    if module:
-        importlib.import_module(module)
-    return trackers.create(name)
-
-
-def _worker(job: _Job, out: Any) -> None:
-    """Process entry point: one tracker over the whole recording, steps streamed to ``out``."""
-    _quiet_reader_logs()
-    try:
-        tracker = _new_tracker(job.tracker, job.module)
-        with open_frames(Path(job.path), job.frames, start_s=job.start_s, end_s=job.end_s) as fs:
-            tracker.reset(fs.meta.rig, job.config)
-            batch: list[TrackStep] = []
-            for frame in fs:
-                batch.append(tracker.step(frame))
-                if len(batch) >= BATCH_STEPS:
-                    out.put(("steps", batch))
-                    batch = []
-            if batch:
-                out.put(("steps", batch))
-        out.put(("done", None))
-    except ReplayError as err:
-        out.put(("error", (type(err).__name__, err.reason, err.path)))
-    except BaseException:  # a tracker bug: hand the traceback to the parent, then exit
-        out.put(("crash", traceback.format_exc()))
-
-
-def _rebuild_error(name: str, reason: str, path: str | None) -> ReplayError:
-    cls = getattr(errors_mod, name, ReplayError)
-    if not (isinstance(cls, type) and issubclass(cls, ReplayError)):
-        cls = ReplayError
-    return cls(reason, path=path)
-
-
-def _check_step(name: str, frame: Frame, step: TrackStep) -> TrackStep:
-    if step.frame != frame.index or step.stamp_ns != frame.stamp_ns:
-        raise RuntimeError(
-            f"tracker {name}: step (frame {step.frame}, stamp {step.stamp_ns}) does not match "
-            f"frame {frame.index} (stamp {frame.stamp_ns})"
-        )
-    return step
-
-
-class _LocalSteps:
-    """A tracker stepped in this process (``isolate=False``)."""
-
-    def __init__(self, name: str, module: str, rig: Rig, config: Any) -> None:
-        self.name = name
-        self.tracker = _new_tracker(name, module)
-        self.tracker.reset(rig, config)
-
-    def step_for(self, frame: Frame) -> TrackStep:
-        return _check_step(self.name, frame, self.tracker.step(frame))
-
-    def finish(self) -> None:
-        return None
-
-    def stop(self) -> None:
-        return None
-
-
-class _WorkerSteps:
-    """A tracker in its own spawned process, its steps read back in order."""
-
-    def __init__(self, ctx: Any, job: _Job) -> None:
-        self.name = job.tracker
-        self.queue = ctx.Queue(maxsize=QUEUE_BATCHES)
-        self.proc = ctx.Process(target=_worker, args=(job, self.queue), daemon=True,
-                                name=f"replay-{job.tracker}")
-        self.buffer: collections.deque[TrackStep] = collections.deque()
-        self.done = False
-
-    def start(self) -> None:
-        self.proc.start()
-
-    def _receive(self) -> None:
-        """Block until the next message; raise on worker errors or a dead worker."""
-        waited = 0.0
-        while True:
-            alive = self.proc.is_alive()  # checked first: a dead worker's last message may
-            try:  # still be in the pipe
-                kind, payload = self.queue.get(timeout=POLL_S)
-                break
-            except queue_mod.Empty:
-                waited += POLL_S
-            if not alive:
-                raise RuntimeError(f"tracker {self.name}: its worker process exited (code "
-                                   f"{self.proc.exitcode}) without finishing")
-            if waited >= STALL_S:
-                raise RuntimeError(f"tracker {self.name}: no step from its worker for "
-                                   f"{STALL_S:.0f} s")
-        if kind == "steps":
-            self.buffer.extend(payload)
-        elif kind == "done":
-            self.done = True
-        elif kind == "error":
-            raise _rebuild_error(*payload)
-        else:
-            raise RuntimeError(f"tracker {self.name} failed in its worker process:\n{payload}")
-
-    def step_for(self, frame: Frame) -> TrackStep:
-        while not self.buffer:
-            if self.done:
-                raise RuntimeError(f"tracker {self.name}: its worker stopped before frame "
-                                   f"{frame.index}")
-            self._receive()
-        return _check_step(self.name, frame, self.buffer.popleft())
-
-    def finish(self) -> None:
-        """Expect the end of the stream, then reap the process."""
-        while not self.done and not self.buffer:
-            self._receive()
-        if self.buffer:
-            raise RuntimeError(f"tracker {self.name}: its worker saw more frames than this "
-                               "process")
-        self.proc.join(timeout=30)
-        self.stop()
-
-    def stop(self) -> None:
-        """End the worker (if still running) and release the queue; safe to call twice."""
-        if self.proc.is_alive():
-            self.proc.terminate()
-        with contextlib.suppress(Exception):
-            self.proc.join(timeout=5)
-        if self.proc.is_alive():
-            self.proc.kill()
-            self.proc.join(timeout=5)
-        self.queue.cancel_join_thread()
-        self.queue.close()
-
-
 # ----------------------------------------------------------------------------- the run
 
 
@@ -291,6 +122,11 @@ def _expected_frames(meta: RecordingMeta, start_s: float | None, end_s: float | 
     lo = max(0.0, start_s or 0.0)
     hi = min(meta.duration_s, end_s if end_s is not None else meta.duration_s)
     return max(0, math.ceil(meta.scan_count * max(0.0, hi - lo) / meta.duration_s))
+
+
+def _stop_all(sources: Mapping[str, StepSource]) -> None:
+    for src in sources.values():
+        src.stop()
 
 
 def _close_sinks(sinks: Sequence[Sink], summary: Mapping[str, Any] | None) -> None:
@@ -343,19 +179,20 @@ def run_replay(
         fs = stack.enter_context(open_frames(path, cfg.frames, start_s=start_s, end_s=end_s))
         meta = fs.meta
         run_dir = root / meta.name
-        sha256 = recording_hash(path)
-        sources: dict[str, Any] = {}
-        stack.callback(lambda: [src.stop() for src in sources.values()])
-        if isolate:
+        sources: dict[str, StepSource] = {}
+        stack.callback(_stop_all, sources)
+        if isolate:  # started first: their start-up overlaps the hashing below
             ctx = mp.get_context("spawn")
             for name in names:
-                job = _Job(str(path), name, modules[name], cfg.frames, cfg.tracker(name),
-                           start_s, end_s)
-                sources[name] = _WorkerSteps(ctx, job)
-                sources[name].start()
+                job = Job(str(path), name, modules[name], cfg.frames, cfg.tracker(name),
+                          start_s, end_s)
+                worker = WorkerSteps(ctx, job)
+                sources[name] = worker
+                worker.start()
         else:
             for name in names:
-                sources[name] = _LocalSteps(name, modules[name], meta.rig, cfg.tracker(name))
+                sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name))
+        sha256 = recording_hash(path)
         tables = {name: run_dir / f"{name}.parquet" for name in names}
         writers = {name: TableWriter(tables[name]) for name in names}
         run_meta = RunMeta(

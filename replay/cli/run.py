@@ -2,23 +2,30 @@
 
 from __future__ import annotations
 
+import enum
 import shlex
 import time
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from replay.cli.common import handle_errors
 from replay.config import load_config
 from replay.errors import ConfigError
 
 DEFAULT_TRACKERS = ("alg1", "mil")
-LEVELS = ("full", "light", "off")
+STATES = ("tracking", "searching", "lost", "init")
+
+
+class Level(enum.StrEnum):
+    """``--log-level`` (the values of replay.rerun_log.LogLevel, without importing Rerun)."""
+
+    FULL = "full"
+    LIGHT = "light"
+    OFF = "off"
 
 
 class _Bar:
@@ -54,25 +61,25 @@ def _metres(value: Any) -> str:
     return "-" if value is None else f"{float(value):.1f}"
 
 
-def summary_table(summary: dict[str, Any]) -> Table:
-    """One row per tracker: state counts, and the scores when the run was scored."""
-    table = Table(show_edge=False, pad_edge=False)
-    for col in ("tracker", "tracking", "searching", "lost", "init", "ended_by", "l/L m", "fp",
-                "correct", "FP", "lost%"):
-        table.add_column(col, justify="left" if col in ("tracker", "ended_by") else "right")
+def summary_lines(summary: dict[str, Any]) -> list[str]:
+    """A few lines per tracker: frames per state, and the scores when the run was scored."""
+    rec = summary["recording"]
+    lines = [f"{rec['path']}: {rec['frames']} frames replayed ({rec['format']}, "
+             f"{rec['duration_s']:.1f} s recorded)"]
     for name, entry in summary["trackers"].items():
         st = entry.get("states", {})
-        counts = [str(st.get(k, 0)) for k in ("tracking", "searching", "lost", "init")]
-        if entry.get("scored"):
-            paper, cont = entry["paper"], entry["continuous"]
-            scores = [str(paper.get("ended_by")),
-                      f"{_metres(paper.get('l_m'))}/{_metres(paper.get('L_m'))}",
-                      str(paper.get("fp")), _share(cont.get("share_correct")),
-                      _share(cont.get("share_false_positive")), _share(cont.get("share_lost"))]
-        else:
-            scores = ["unscored", "-", "-", "-", "-", "-"]
-        table.add_row(name, *counts, *scores)
-    return table
+        lines.append(f"{name}: " + ", ".join(f"{k} {st.get(k, 0)}" for k in STATES))
+        if not entry.get("scored"):
+            lines.append(f"  unscored: {entry.get('note') or 'no truth and no annotations'}")
+            continue
+        paper, cont = entry["paper"], entry["continuous"]
+        lines.append(f"  paper: ended by {paper.get('ended_by')}, l/L "
+                     f"{_metres(paper.get('l_m'))}/{_metres(paper.get('L_m'))} m, "
+                     f"fp {paper.get('fp')}")
+        lines.append(f"  continuous: correct {_share(cont.get('share_correct'))}, "
+                     f"FP {_share(cont.get('share_false_positive'))}, "
+                     f"lost {_share(cont.get('share_lost'))}")
+    return lines
 
 
 def register(app: typer.Typer) -> None:
@@ -108,9 +115,8 @@ def run(
         "--bind", help="Address the web viewer binds.")] = "127.0.0.1",
     web_port: Annotated[int | None, typer.Option(
         "--web-port", help="HTTP port of the web viewer.", show_default=False)] = None,
-    log_level: Annotated[str, typer.Option(
-        "--log-level", click_type=click.Choice(LEVELS),
-        help="How much goes to Rerun; off writes no Rerun output.")] = "full",
+    log_level: Annotated[Level, typer.Option(
+        "--log-level", help="How much goes to Rerun; off writes no Rerun output.")] = Level.FULL,
 ) -> None:
     """Replay a recording through trackers; write tables, summary.json and a Rerun file."""
     from replay.runner import run_folder, run_replay
@@ -118,7 +124,7 @@ def run(
 
     if sum((rrd is not None, spawn, serve_web)) > 1:
         raise ConfigError("--rrd, --spawn and --serve-web are alternatives: give one")
-    if log_level == "off" and (rrd is not None or spawn or serve_web):
+    if log_level is Level.OFF and (rrd is not None or spawn or serve_web):
         raise ConfigError("--log-level off writes no Rerun output; drop --rrd/--spawn/--serve-web")
     if start is not None and end is not None and end <= start:
         raise ConfigError(f"--end {end} must be after --start {start}")
@@ -128,29 +134,26 @@ def run(
 
     sinks: list[Any] = []
     rerun_sink = None
-    if log_level != "off":
+    if log_level is not Level.OFF:
         from replay.annotations import load_annotations
         from replay.rerun_log import LogLevel, RerunSink
 
         if not (spawn or serve_web) and rrd is None:
             rrd = run_folder(recording, cfg, out) / "replay.rrd"
         rerun_sink = RerunSink(rrd_path=rrd, spawn=spawn, serve_web=serve_web, bind=bind,
-                               web_port=web_port, level=LogLevel(log_level),
+                               web_port=web_port, level=LogLevel(log_level.value),
                                annotations=load_annotations(recording))
         sinks.append(rerun_sink)
 
     with _Bar(f"replay {Path(recording).name}") as bar:
         result = run_replay(recording, trackers, cfg, out_dir=out, start_s=start, end_s=end,
                             sinks=sinks, progress=bar)
-    summary = result.summary
-    rec = summary["recording"]
-    console = Console(soft_wrap=True)
-    console.print(f"{rec['path']}: {rec['frames']} frames replayed "
-                  f"({rec['format']}, {rec['duration_s']:.1f} s recorded)", highlight=False)
-    console.print(summary_table(summary))
-    console.print(f"outputs: {result.out_dir}", highlight=False)
+    console = Console(soft_wrap=True, markup=False)
+    for line in summary_lines(result.summary):
+        console.print(line, markup=False)
+    console.print(f"outputs: {result.out_dir}", markup=False)
     if result.rrd_path is not None:
-        console.print(f"open in Rerun: rerun {shlex.quote(str(result.rrd_path))}", highlight=False)
+        console.print(f"open in Rerun: rerun {shlex.quote(str(result.rrd_path))}", markup=False)
     if rerun_sink is not None and serve_web:
-        console.print(f"web viewer: {rerun_sink.web_url} (Ctrl-C to stop)", highlight=False)
+        console.print(f"web viewer: {rerun_sink.web_url} (Ctrl-C to stop)", markup=False)
         rerun_sink.serve_forever()
