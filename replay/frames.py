@@ -39,8 +39,9 @@ LOOKAHEAD_NS = 2 * NS
 HOLD_NS = 200_000_000
 #: Samples further apart than this are not interpolated between.
 MAX_GAP_NS = 1 * NS
-#: How many tf_static messages are read for the rig.
+#: How many tf_static messages are read for the rig, and from how far into the recording.
 MAX_STATIC_MESSAGES = 200
+STATIC_WINDOW_NS = 10 * NS
 
 DEFAULT_PROFILE = "tiago-webcam"
 BASE_FRAMES = ("base_footprint", "base_link")
@@ -402,17 +403,23 @@ class FrameStream:
         )
 
     def _first(self, role: str, limit: int = 1) -> list[Any]:
-        """The first ``limit`` decodable messages of a role (for the rig), or []."""
+        """The first ``limit`` decodable messages of a role (for the rig), or [].
+
+        Stops at the topic's message count or ``STATIC_WINDOW_NS`` into the recording, so the
+        rig never costs a pass over the whole file.
+        """
         out: list[Any] = []
         conns = self.conns.get(role)
         if not conns:
             return out
-        for conn, _, raw in self.source.messages(conns):
+        limit = min(limit, sum(c.count for c in conns)) or limit
+        stop = self.source.start_ns + STATIC_WINDOW_NS
+        for seen, (conn, log_ns, raw) in enumerate(self.source.messages(conns), 1):
             try:
                 out.append(self.source.deserialize(raw, conn))
-            except Exception:
+            except Exception:  # an undecodable message is skipped here
                 continue
-            if len(out) >= limit:
+            if len(out) >= limit or seen >= limit * 4 or log_ns > stop:
                 break
         return out
 

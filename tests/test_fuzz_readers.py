@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import shutil
 import tempfile
 from pathlib import Path
 
 import pytest
+from bags import BagSpec, tiago_bag
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bags import BagSpec, tiago_bag
 from replay.config import FramesConfig
 from replay.errors import ReplayError
 from replay.frames import open_frames
@@ -40,10 +41,8 @@ def _read_all(path: Path) -> None:
     with open_frames(path, FramesConfig()) as stream:
         for frame in stream:
             if frame.image is not None:
-                try:
+                with contextlib.suppress(ReplayError):
                     _ = frame.image.bgr
-                except ReplayError:
-                    pass
 
 
 mutation = st.tuples(st.floats(0, 1), st.integers(1, 64), st.binary(min_size=1, max_size=64),
@@ -74,10 +73,12 @@ def test_mutated_recordings_raise_only_replay_errors(
         logging.getLogger("replay").setLevel(logging.CRITICAL)
         try:
             for run in (_read_all, recording_info):
+                message = ""
                 try:
                     run(path)
                 except ReplayError as err:
-                    assert "\n" not in str(err)
+                    message = str(err)
+                assert "\n" not in message
         finally:
             logging.getLogger("replay").setLevel(logging.NOTSET)
 

@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
+from bags import BagSpec, tiago_bag
 from typer.testing import CliRunner
 
-from bags import BagSpec, tiago_bag
 from replay.cli import app
 from replay.info import recording_info
 from replay.writers import BagFormat
@@ -34,7 +34,7 @@ def test_json_has_every_documented_key(root: Path) -> None:
     result = runner.invoke(app, ["info", str(_bag(root, "plain")), "--json"])
     assert result.exit_code == 0, result.output
     doc = json.loads(result.stdout)
-    assert TOP_KEYS <= set(doc)
+    assert set(doc) >= TOP_KEYS
     assert doc["format"] == "ros2-mcap"
     assert doc["duration_s"] == pytest.approx(1.0, abs=0.05)
     assert {"name", "type", "count", "rate_hz"} == set(doc["topics"][0])
@@ -53,7 +53,8 @@ def test_json_has_every_documented_key(root: Path) -> None:
 def test_human_output_is_a_table(root: Path) -> None:
     result = runner.invoke(app, ["info", str(_bag(root, "plain"))])
     assert result.exit_code == 0, result.output
-    assert "/scan_raw" in result.stdout and "no problems found" in result.stdout
+    assert "/scan_raw" in result.stdout
+    assert "no problems found" in result.stdout
 
 
 def test_problems_are_reported_not_raised(root: Path) -> None:
@@ -61,7 +62,9 @@ def test_problems_are_reported_not_raised(root: Path) -> None:
                                odom=False, truth=False, clock_offset_s=2.0)
     info = recording_info(_bag(root, "bad", spec))
     text = " | ".join(info.problems)
-    assert "/front" in text and "/rear" in text and "ambiguous" in text
+    assert "/front" in text
+    assert "/rear" in text
+    assert "ambiguous" in text
     assert "missing camera_info" in text
     assert "no odometry" in text
     assert "no truth" in text
@@ -74,8 +77,10 @@ def test_clock_offset_nonmonotonic_special_ranges(root: Path) -> None:
     text = " | ".join(info.problems)
     assert "differ by 2.00 s" in text
     assert "non-monotonic" in text
-    assert info.clock is not None and info.clock["offset_median_s"] == pytest.approx(2.0)
-    assert info.scan is not None and info.scan["invalid_fraction"] == pytest.approx(5 / 683, abs=1e-5)
+    assert info.clock is not None
+    assert info.clock["offset_median_s"] == pytest.approx(2.0)
+    assert info.scan is not None
+    assert info.scan["invalid_fraction"] == pytest.approx(5 / 683, abs=1e-5)
 
 
 def test_no_scan_and_no_image(root: Path) -> None:
@@ -109,5 +114,6 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, kind: str) -> None:
     result = runner.invoke(app, ["info", str(path)])
     assert result.exit_code == 2
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
-    assert len(lines) == 1 and str(path) in lines[0]
+    assert len(lines) == 1
+    assert str(path) in lines[0]
     assert "Traceback" not in result.output

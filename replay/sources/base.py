@@ -186,22 +186,36 @@ class Source:
         """
         store = get_typestore(Stores.EMPTY)
         fallback = get_typestore(default) if default is not None else None
-        done: set[str] = set()
+        parsed: dict[int, dict[str, Any]] = {}
         for conn in self.connections:
-            if conn.msgtype in done and conn.msgtype in store.types:
-                continue
             try:
                 typs = _parse_definition(conn)
                 if typs is None:
-                    typs = _from_fallback(conn.msgtype, fallback, store)
-                store.register(typs)
-                if conn.msgtype not in store.types:
-                    raise KeyError(f"no definition of {conn.msgtype}")
-                done.add(conn.msgtype)
+                    typs = _from_fallback(conn.msgtype, fallback, {})
+                parsed[conn.id] = typs
             except Exception as err:  # rosbags' parser raises many kinds on odd definitions
-                why = _describe(err).split(":")[0]
-                self.skip(conn.topic, f"type {conn.msgtype} has no usable definition ({why})")
+                self._unusable(conn, err)
+        merged: dict[str, Any] = {}
+        for typs in parsed.values():
+            merged.update(typs)
+        try:  # one code generation for all types; per connection only when they conflict
+            store.register(merged)
+        except Exception:  # two connections define one type differently
+            for conn in self.connections:
+                if conn.id in parsed:
+                    try:
+                        store.register({k: v for k, v in parsed[conn.id].items()
+                                        if k not in store.fielddefs or k == conn.msgtype})
+                    except Exception as err:  # conflicting definitions of one type
+                        self._unusable(conn, err)
+        for conn in self.connections:
+            if conn.id in parsed and conn.msgtype not in store.types:
+                self._unusable(conn, KeyError(f"no definition of {conn.msgtype}"))
         self.store = store
+
+    def _unusable(self, conn: Conn, err: BaseException) -> None:
+        why = _describe(err).split(":")[0]
+        self.skip(conn.topic, f"type {conn.msgtype} has no usable definition ({why})")
 
     def skip(self, topic: str, reason: str) -> None:
         if topic not in self.skipped:
@@ -224,10 +238,33 @@ def _parse_definition(conn: Conn) -> dict[str, Any] | None:
     return dict(get_types_from_msg(text, conn.msgtype))
 
 
-def _from_fallback(msgtype: str, fallback: Typestore | None, store: Typestore) -> dict[str, Any]:
+def _from_fallback(msgtype: str, fallback: Typestore | None, _: object) -> dict[str, Any]:
+    """The type and everything it uses from the default typestore."""
     if fallback is None or msgtype not in fallback.fielddefs:
         if msgtype in {"tf2_msgs/msg/TFMessage", "tf/msg/tfMessage"}:
             return dict(get_types_from_msg(_TF_MSG, msgtype))
         raise KeyError(f"no definition of {msgtype} in the recording or the default typestore")
-    return {k: v for k, v in fallback.fielddefs.items() if k not in store.fielddefs}
+    out: dict[str, Any] = {}
+    todo = [msgtype]
+    while todo:
+        name = todo.pop()
+        if name in out or name not in fallback.fielddefs:
+            continue
+        out[name] = fallback.fielddefs[name]
+        todo.extend(_referenced(out[name]))
+    return out
+
+
+def _referenced(fielddef: Any) -> list[str]:
+    """Message type names a rosbags field definition refers to."""
+    names: list[str] = []
+
+    def walk(node: Any) -> None:
+        if isinstance(node, str) and "/" in node:
+            names.append(node)
+        elif isinstance(node, tuple | list):
+            for item in node:
+                walk(item)
+    walk(fielddef)
+    return names
 
