@@ -185,13 +185,14 @@ def run_replay(
             ctx = mp.get_context("spawn")
             for name in names:
                 job = Job(str(path), name, modules[name], cfg.frames, cfg.tracker(name),
-                          start_s, end_s)
+                          start_s, end_s, cfg.seed)
                 worker = WorkerSteps(ctx, job)
                 sources[name] = worker
                 worker.start()
         else:
             for name in names:
-                sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name))
+                sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name),
+                                           cfg.seed)
         sha256 = recording_hash(path)
         tables = {name: run_dir / f"{name}.parquet" for name in names}
         writers = {name: TableWriter(tables[name]) for name in names}

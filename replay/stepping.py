@@ -14,6 +14,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import importlib
+import inspect
 import logging
 import queue as queue_mod
 import traceback
@@ -60,6 +61,7 @@ class Job:
     config: Any
     start_s: float | None
     end_s: float | None
+    seed: int = 0
 
 
 def _quiet_reader_logs() -> None:
@@ -76,13 +78,21 @@ def new_tracker(name: str, module: str) -> Any:
     return trackers.create(name)
 
 
+def reset(tracker: Any, rig: Rig, config: Any, seed: int) -> None:
+    """``tracker.reset(rig, config)``, passing the run's seed to trackers that take one."""
+    if "seed" in inspect.signature(tracker.reset).parameters:
+        tracker.reset(rig, config, seed=seed)
+    else:
+        tracker.reset(rig, config)
+
+
 def _worker(job: Job, out: Any) -> None:
     """Process entry point: one tracker over the whole recording, steps streamed to ``out``."""
     _quiet_reader_logs()
     try:
         tracker = new_tracker(job.tracker, job.module)
         with open_frames(Path(job.path), job.frames, start_s=job.start_s, end_s=job.end_s) as fs:
-            tracker.reset(fs.meta.rig, job.config)
+            reset(tracker, fs.meta.rig, job.config, job.seed)
             batch: list[TrackStep] = []
             for frame in fs:
                 batch.append(tracker.step(frame))
@@ -117,10 +127,10 @@ def _check_step(name: str, frame: Frame, step: TrackStep) -> TrackStep:
 class LocalSteps:
     """A tracker stepped in this process (``isolate=False``)."""
 
-    def __init__(self, name: str, module: str, rig: Rig, config: Any) -> None:
+    def __init__(self, name: str, module: str, rig: Rig, config: Any, seed: int = 0) -> None:
         self.name = name
         self.tracker = new_tracker(name, module)
-        self.tracker.reset(rig, config)
+        reset(self.tracker, rig, config, seed)
 
     def step_for(self, frame: Frame) -> TrackStep:
         return _check_step(self.name, frame, self.tracker.step(frame))

@@ -192,6 +192,9 @@ def test_frame_classes_by_hand(rec: Path, tmp_path: Path, scripted: Any) -> None
     assert paper["fp"] == 1
     assert paper["end_stamp_ns"] == int(df["stamp_ns"][1])
     assert res.summary["trackers"]["scripted"]["states"]["searching"] == int((case == 2).sum())
+    # stepped in this process instead, the table is the same
+    local = run_replay(rec, ["scripted"], config(), out_dir=tmp_path / "local", isolate=False)
+    assert local.tables["scripted"].read_bytes() == res.tables["scripted"].read_bytes()
 
 
 def test_without_truth_frames_are_unscored(tmp_path: Path, scripted: Any) -> None:
