@@ -35,11 +35,21 @@ T0 = 1_700_000_000 * NS
 BEAMS = 683
 
 
+def _scene(k: int) -> np.ndarray:
+    """A webcam-like 640x480 frame (gradients, shapes, sensor noise): JPEGs of ~40-60 kB."""
+    rng = np.random.default_rng(k)
+    yy, xx = np.mgrid[0:480, 0:640]
+    img = np.stack([(xx // 3 + k * 20) % 256, (yy // 2) % 256, (xx + yy) // 5 % 256], axis=2)
+    img = img.astype(np.uint8)
+    cv2.rectangle(img, (250 + 10 * k, 120), (390 + 10 * k, 470), (40, 60, 160), -1)
+    cv2.circle(img, (320 + 10 * k, 90), 45, (120, 150, 200), -1)
+    noise = rng.normal(0, 2, img.shape)
+    return np.clip(img + noise, 0, 255).astype(np.uint8)
+
+
 def write_recording(path: Path, seconds: float, fmt: BagFormat) -> Path:
     """A TIAGo-like recording of ``seconds`` length; JPEGs are encoded once and reused."""
-    rng = np.random.default_rng(0)
-    frames = [cv2.imencode(".jpg", rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
-                           // 4 * 4)[1].tobytes() for _ in range(4)]
+    frames = [cv2.imencode(".jpg", _scene(k))[1].tobytes() for k in range(4)]
     angles = -2.0944 + np.arange(BEAMS) * (2 * 2.0944 / (BEAMS - 1))
     with RecordingWriter(path, fmt) as w:
         m = w.msgs
