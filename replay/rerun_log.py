@@ -60,6 +60,8 @@ OTHERS_GREY = (150, 150, 150)
 ROBOT_WHITE = (235, 235, 235)
 NO_RHO_GREY = (120, 120, 120)
 JPEG_QUALITY = 85
+#: Scalars go out as columns every this many frames (2 s behind live at 10 Hz).
+FLUSH_FRAMES = 20
 TRACKER_COLOURS = ((255, 150, 0), (230, 60, 230), (0, 200, 230), (255, 230, 0))
 
 #: Per-tracker entity leaves of DESIGN 9, plus the shared ones; tests check these exist.
@@ -202,6 +204,29 @@ def _flat(prefix: str, data: Any, out: dict[str, Any]) -> None:
         out[prefix] = data
 
 
+class _Series:
+    """Scalars per entity, sent as columns every ``FLUSH_FRAMES`` frames: one call, not 20."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, tuple[list[int], list[int], list[Any]]] = {}
+
+    def add(self, path: str, frame: int, stamp_ns: int, value: Any) -> None:
+        frames, stamps, values = self.rows.setdefault(path, ([], [], []))
+        frames.append(frame)
+        stamps.append(stamp_ns)
+        values.append(value)
+
+    def flush(self, rec: rr.RecordingStream) -> None:
+        for path, (frames, stamps, values) in self.rows.items():
+            if frames:
+                rec.send_columns(path, indexes=[
+                    rr.TimeColumn(TIMELINE_FRAME, sequence=np.asarray(frames, dtype=np.int64)),
+                    rr.TimeColumn(TIMELINE_TIME,
+                                  timestamp=np.asarray(stamps, dtype="datetime64[ns]")),
+                ], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+        self.rows.clear()
+
+
 # --------------------------------------------------------------------------- the sink
 
 
@@ -240,6 +265,10 @@ class RerunSink:
         self._classes: dict[str, RhoClasses] = {}
         self._prev_class: dict[str, str] = {}
         self._pending_notes = 0
+        self._series = _Series()
+        self._frames_logged = 0
+        #: Entities whose last log was an empty batch: another empty one would change nothing.
+        self._empty: set[str] = set()
         self._meta: RunMeta | None = None
 
     # ------------------------------------------------------------------ Sink protocol
@@ -291,11 +320,15 @@ class RerunSink:
         lrf_img = self._log_lrf_image(rec, frame)
         self._log_camera_image(rec, frame)
         self._log_world(rec, frame)
+        crop_src = self._crop_source(frame) if self.level is LogLevel.FULL else (None, 1)
         for t in self._trackers:
             scored = steps.get(t)
             if scored is not None:
-                self._log_step(rec, t, frame, scored, lrf_img)
+                self._log_step(rec, t, frame, scored, lrf_img, crop_src)
         self._log_annotation_markers(rec, frame, steps)
+        self._frames_logged += 1
+        if self._frames_logged % FLUSH_FRAMES == 0:
+            self._series.flush(rec)
 
     def close(self, summary: Mapping[str, Any] | None) -> None:
         """Finish the stream, renaming the .rrd into place; ``summary=None`` (failure) drops it."""
@@ -305,6 +338,7 @@ class RerunSink:
         if summary is not None:
             rec.reset_time()
             rec.log("events/run", rr.TextLog(self._summary_text(summary), level="INFO"))
+        self._series.flush(rec)
         rec.flush()
         if self.serve_web:
             # The web viewer reads from the gRPC server: keep the connection until ``stop``.
@@ -465,6 +499,7 @@ class RerunSink:
                 docs.append(classes.markdown(t))
             else:
                 docs.append(f"### {t}: no rho (candidates, if any, are grey)\n")
+        self._log_styles(rec)
         rec.log("legend", rr.TextDocument("\n".join(docs), media_type=rr.MediaType.MARKDOWN),
                 static=True)
 
@@ -487,14 +522,54 @@ class RerunSink:
 
     # ------------------------------------------------------------------ per frame
 
+    def _put(self, rec: rr.RecordingStream, path: str, arch: Any, *, empty: bool = False) -> None:
+        """Log ``arch`` unless it is empty and the entity is already empty (saves a call)."""
+        if empty:
+            if path in self._empty:
+                return
+            self._empty.add(path)
+        else:
+            self._empty.discard(path)
+        rec.log(path, arch)
+
+    def _log_styles(self, rec: rr.RecordingStream) -> None:
+        """Colours, sizes and labels once, as static: per frame only the data changes."""
+        styles: list[tuple[str, Any]] = [
+            ("lrf/truth", rr.Points2D.from_fields(colors=TRUTH_GREEN, radii=4.0,
+                                                  labels="truth", show_labels=False)),
+            ("world/path/robot", rr.Points3D.from_fields(colors=ROBOT_WHITE, radii=0.02)),
+            ("world/truth/target", rr.Points3D.from_fields(colors=TRUTH_GREEN, radii=0.12,
+                                                           labels="target")),
+            ("world/path/truth", rr.Points3D.from_fields(colors=TRUTH_GREEN, radii=0.02)),
+            ("world/truth/others", rr.Points3D.from_fields(colors=OTHERS_GREY, radii=0.12)),
+        ]
+        for i, t in enumerate(self._trackers):
+            colour = TRACKER_COLOURS[i % len(TRACKER_COLOURS)]
+            styles += [
+                (f"lrf/{t}/candidates", rr.Points2D.from_fields(radii=1.5)),
+                (f"lrf/{t}/chosen", rr.Points2D.from_fields(colors=colour, radii=4.0, labels=t,
+                                                            show_labels=False)),
+                (f"lrf/{t}/patch_box", rr.Boxes2D.from_fields(colors=colour, labels=t)),
+                (f"camera/image/{t}/c_p", rr.Boxes2D.from_fields(colors=RED, labels=f"{t} C_p")),
+                (f"camera/image/{t}/c_tau", rr.Boxes2D.from_fields(colors=BLUE,
+                                                                   labels=f"{t} C_tau")),
+                (f"world/{t}/estimate", rr.Points3D.from_fields(colors=colour, radii=0.1,
+                                                                labels=t)),
+                (f"world/path/{t}", rr.Points3D.from_fields(colors=colour, radii=0.025)),
+            ]
+        if self.level is LogLevel.FULL:
+            styles.append(("world/robot/laser/scan",
+                           rr.Points3D.from_fields(colors=(200, 200, 200), radii=0.015)))
+        for path, arch in styles:
+            rec.log(path, arch, static=True)
+
     def _log_lrf_image(self, rec: rr.RecordingStream, frame: Frame) -> npt.NDArray[np.uint8]:
         from replay.lrf_image import lrf_image
 
         img = lrf_image(frame.scan, self._lrf_cfg)
         rec.log("lrf/image", rr.Image(img * np.uint8(255), color_model="L"))
         truth_px = self._truth_px(frame)
-        rec.log("lrf/truth", rr.Points2D(truth_px, colors=TRUTH_GREEN, radii=4.0,
-                                         labels=["truth"] * len(truth_px)))
+        self._put(rec, "lrf/truth", rr.Points2D(truth_px), empty=not len(truth_px))
         return img
 
     def _truth_px(self, frame: Frame) -> npt.NDArray[np.float64]:
@@ -511,12 +586,29 @@ class RerunSink:
     def _log_camera_image(self, rec: rr.RecordingStream, frame: Frame) -> None:
         image = frame.image
         if image is None:
-            rec.log("camera/image", rr.Clear(recursive=False))
-            return
-        if image.is_jpeg:
-            rec.log("camera/image", rr.EncodedImage(contents=image.data, media_type="image/jpeg"))
+            self._put(rec, "camera/image", rr.Clear(recursive=False), empty=True)
+        elif image.is_jpeg:
+            self._put(rec, "camera/image",
+                      rr.EncodedImage(contents=image.data, media_type="image/jpeg"))
         else:
-            rec.log("camera/image", _jpeg(image.bgr))
+            self._put(rec, "camera/image", _jpeg(image.bgr))
+
+    def _crop_source(self, frame: Frame) -> tuple[npt.NDArray[np.uint8] | None, int]:
+        """The camera image for crops, and its downscale factor.
+
+        The trackers decode in their own processes, so this process decodes again; JPEGs are
+        decoded at half size (about 3x cheaper), plenty for inspecting a crop.
+        """
+        image = frame.image
+        if image is None:
+            return None, 1
+        if image.is_jpeg:
+            import cv2
+
+            half = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_REDUCED_COLOR_2)
+            if half is not None:
+                return np.asarray(half, dtype=np.uint8), 2
+        return np.asarray(image.bgr, dtype=np.uint8), 1
 
     def _log_world(self, rec: rr.RecordingStream, frame: Frame) -> None:
         pose = frame.pose
@@ -524,103 +616,101 @@ class RerunSink:
             rec.log("world/robot", rr.Transform3D(
                 translation=(pose.x_m, pose.y_m, 0.0),
                 rotation_axis_angle=rr.RotationAxisAngle(axis=(0, 0, 1), radians=pose.yaw_rad)))
-            rec.log("world/path/robot", rr.Points3D([(pose.x_m, pose.y_m, 0.0)],
-                                                    colors=ROBOT_WHITE, radii=0.02))
+            rec.log("world/path/robot", rr.Points3D([(pose.x_m, pose.y_m, 0.0)]))
         if self.level is LogLevel.FULL:
             pts = frame.scan.points_xy[frame.scan.valid]
-            rec.log("world/robot/laser/scan", rr.Points3D(_xyz(pts), colors=(200, 200, 200),
-                                                          radii=0.015))
+            rec.log("world/robot/laser/scan", rr.Points3D(_xyz(pts)))
         truth = frame.truth
         if truth is not None:
             target = [] if truth.target_xy_m is None else [truth.target_xy_m]
-            rec.log("world/truth/target", rr.Points3D(_xyz(target), colors=TRUTH_GREEN, radii=0.12,
-                                                      labels=["target"] * len(target)))
+            self._put(rec, "world/truth/target", rr.Points3D(_xyz(target)), empty=not target)
             if target:
-                rec.log("world/path/truth", rr.Points3D(_xyz(target), colors=TRUTH_GREEN,
-                                                        radii=0.02))
-            rec.log("world/truth/others", rr.Points3D(_xyz(truth.others_xy_m), colors=OTHERS_GREY,
-                                                      radii=0.12))
+                rec.log("world/path/truth", rr.Points3D(_xyz(target)))
+            self._put(rec, "world/truth/others", rr.Points3D(_xyz(truth.others_xy_m)),
+                      empty=not len(truth.others_xy_m))
 
     def _log_step(self, rec: rr.RecordingStream, t: str, frame: Frame, scored: ScoredStep,
-                  lrf_img: npt.NDArray[np.uint8]) -> None:
+                  lrf_img: npt.NDArray[np.uint8],
+                  crop_src: tuple[npt.NDArray[np.uint8] | None, int]) -> None:
         step = scored.step
-        colour = TRACKER_COLOURS[self._trackers.index(t) % len(TRACKER_COLOURS)]
-        self._log_lrf_step(rec, t, step, colour, lrf_img)
-        self._log_camera_step(rec, t, frame, step)
-        self._log_metrics(rec, t, scored)
+        self._log_lrf_step(rec, t, step, lrf_img)
+        self._log_camera_step(rec, t, step, crop_src)
+        self._log_metrics(t, frame, scored)
         if scored.odom_xy_m is not None:
             est = _xyz([scored.odom_xy_m])
-            rec.log(f"world/{t}/estimate", rr.Points3D(est, colors=colour, radii=0.1, labels=[t]))
-            rec.log(f"world/path/{t}", rr.Points3D(est, colors=colour, radii=0.025))
+            self._put(rec, f"world/{t}/estimate", rr.Points3D(est))
+            rec.log(f"world/path/{t}", rr.Points3D(est))
         else:
-            rec.log(f"world/{t}/estimate", rr.Points3D(np.zeros((0, 3))))
+            self._put(rec, f"world/{t}/estimate", rr.Points3D(np.zeros((0, 3))), empty=True)
         self._log_events(rec, t, scored)
 
     def _log_lrf_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
-                      colour: tuple[int, int, int], lrf_img: npt.NDArray[np.uint8]) -> None:
+                      lrf_img: npt.NDArray[np.uint8]) -> None:
         cfg = self._lrf_cfgs.get(t, self._lrf_cfg)
         cand = step.candidates_px
-        xy = cand[:, ::-1] if len(cand) else np.zeros((0, 2))
         classes = self._classes.get(t)
-        ids = (classes.class_ids(step.candidates_rho) if classes is not None
-               else np.zeros(len(xy), dtype=np.uint16))
-        rec.log(f"lrf/{t}/candidates", rr.Points2D(xy, class_ids=ids, radii=1.5))
+        if len(cand):
+            ids = (classes.class_ids(step.candidates_rho) if classes is not None
+                   else np.zeros(len(cand), dtype=np.uint16))
+            self._put(rec, f"lrf/{t}/candidates", rr.Points2D(cand[:, ::-1], class_ids=ids))
+        else:
+            self._put(rec, f"lrf/{t}/candidates", rr.Points2D(np.zeros((0, 2))), empty=True)
         if step.target_px is None:
-            rec.log(f"lrf/{t}/chosen", rr.Points2D(np.zeros((0, 2))))
+            self._put(rec, f"lrf/{t}/chosen", rr.Points2D(np.zeros((0, 2))), empty=True)
         else:
             row, col = step.target_px
-            rec.log(f"lrf/{t}/chosen", rr.Points2D([(col, row)], colors=colour, radii=4.0,
-                                                   labels=[t], show_labels=False))
+            self._put(rec, f"lrf/{t}/chosen", rr.Points2D([(col, row)]))
         box = step.lrf_box
         if box is None and step.target_px is not None:
             row, col = step.target_px
             box = Box(col - cfg.d // 2, row - cfg.d // 2, cfg.d, cfg.d)
-        rec.log(f"lrf/{t}/patch_box", rr.Boxes2D(array=_box_xywh(box),
-                                                 array_format=rr.Box2DFormat.XYWH, colors=colour,
-                                                 labels=[t] if box is not None else None))
+        self._put(rec, f"lrf/{t}/patch_box", rr.Boxes2D(array=_box_xywh(box),
+                                                         array_format=rr.Box2DFormat.XYWH),
+                  empty=box is None)
         if self.level is LogLevel.FULL:
             if step.target_px is None:
-                rec.log(f"lrf/{t}/patch", rr.Clear(recursive=False))
+                self._put(rec, f"lrf/{t}/patch", rr.Clear(recursive=False), empty=True)
             else:
                 from replay.lrf_image import lrf_patch
 
                 patch = lrf_patch(lrf_img, step.target_px, cfg.d) * np.uint8(255)
-                rec.log(f"lrf/{t}/patch", rr.Image(patch, color_model="L"))
+                self._put(rec, f"lrf/{t}/patch", rr.Image(patch, color_model="L"))
 
-    def _log_camera_step(self, rec: rr.RecordingStream, t: str, frame: Frame,
-                         step: TrackStep) -> None:
-        rec.log(f"camera/image/{t}/c_p", rr.Boxes2D(
-            array=_box_xywh(step.c_p), array_format=rr.Box2DFormat.XYWH, colors=RED,
-            labels=[f"{t} C_p"] if step.c_p is not None else None))
-        rec.log(f"camera/image/{t}/c_tau", rr.Boxes2D(
-            array=_box_xywh(step.c_tau), array_format=rr.Box2DFormat.XYWH, colors=BLUE,
-            labels=[f"{t} C_tau"] if step.c_tau is not None else None))
+    def _log_camera_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
+                         crop_src: tuple[npt.NDArray[np.uint8] | None, int]) -> None:
+        for name, box in (("c_p", step.c_p), ("c_tau", step.c_tau)):
+            self._put(rec, f"camera/image/{t}/{name}", rr.Boxes2D(
+                array=_box_xywh(box), array_format=rr.Box2DFormat.XYWH), empty=box is None)
         if step.sample is not None:
             rec.log(f"camera/{t}/sample", rr.Image(step.sample, color_model="BGR"))
         if self.level is not LogLevel.FULL:
             return
-        bgr = frame.image.bgr if frame.image is not None else None
+        src, scale = crop_src
         for name, box in (("c_p", step.c_p), ("c_tau", step.c_tau)):
-            crop = _crop(bgr, box) if bgr is not None and box is not None else None
+            crop = None
+            if src is not None and box is not None:
+                crop = _crop(src, Box(box.x // scale, box.y // scale, max(box.w // scale, 1),
+                                      max(box.h // scale, 1)))
             if crop is None:
-                rec.log(f"camera/{t}/{name}", rr.Clear(recursive=False))
+                self._put(rec, f"camera/{t}/{name}", rr.Clear(recursive=False), empty=True)
             else:
-                rec.log(f"camera/{t}/{name}", _jpeg(crop))
+                self._put(rec, f"camera/{t}/{name}", _jpeg(crop))
 
-    def _log_metrics(self, rec: rr.RecordingStream, t: str, scored: ScoredStep) -> None:
-        step = scored.step
+    def _log_metrics(self, t: str, frame: Frame, scored: ScoredStep) -> None:
+        step, add = scored.step, self._series.add
+        i, stamp = frame.index, frame.stamp_ns
         if math.isfinite(step.min_rho):
-            rec.log(f"metrics/{t}/rho", rr.Scalars(step.min_rho))
+            add(f"metrics/{t}/rho", i, stamp, step.min_rho)
             if scored.frame_class == FrameClass.FALSE_POSITIVE:
-                rec.log(f"metrics/{t}/false_positive", rr.Scalars(step.min_rho))
+                add(f"metrics/{t}/false_positive", i, stamp, step.min_rho)
         thresholds = self._thresholds.get(t)
         if thresholds is not None:
-            rec.log(f"metrics/{t}/theta", rr.Scalars(thresholds[0]))
-            rec.log(f"metrics/{t}/sigma_tau", rr.Scalars(thresholds[1]))
+            add(f"metrics/{t}/theta", i, stamp, thresholds[0])
+            add(f"metrics/{t}/sigma_tau", i, stamp, thresholds[1])
         if step.chosen is not None:
-            rec.log(f"metrics/{t}/features", rr.Scalars(np.array(step.chosen.as_tuple())))
+            add(f"metrics/{t}/features", i, stamp, step.chosen.as_tuple())
         if math.isfinite(scored.error_m):
-            rec.log(f"metrics/{t}/error_m", rr.Scalars(scored.error_m))
+            add(f"metrics/{t}/error_m", i, stamp, scored.error_m)
 
     def _log_events(self, rec: rr.RecordingStream, t: str, scored: ScoredStep) -> None:
         step = scored.step

@@ -171,7 +171,8 @@ def test_candidates_are_k_per_frame_in_image_coordinates(rrd: Rrd) -> None:
     ids = rrd.column("/lrf/alg1/candidates", ":class_ids")
     classes = RhoClasses(34.0, 7.0)
     assert ids[1] == list(classes.class_ids(_rho(1)))
-    assert [len(p) for p in rrd.column("/lrf/mil/candidates", ":positions")] == [0] * N_FRAMES
+    # mil has no candidates: one empty batch, not one per frame.
+    assert [len(p) for p in rrd.column("/lrf/mil/candidates", ":positions")] == [0]
 
 
 def test_image_dimensions(rrd: Rrd) -> None:
