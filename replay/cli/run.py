@@ -49,7 +49,10 @@ class _Bar:
         self.progress.stop()
 
     def __call__(self, done: int, total: int | None) -> None:
-        fps = done / max(time.perf_counter() - self.t0, 1e-9)
+        now = time.perf_counter()
+        if done <= 1:  # from the first frame on: worker start-up is not frame time
+            self.t0 = now
+        fps = (done - 1) / max(now - self.t0, 1e-9)
         self.progress.update(self.task, completed=done, total=total, fps=fps)
 
 
@@ -148,7 +151,7 @@ def run(
     with _Bar(f"replay {Path(recording).name}") as bar:
         result = run_replay(recording, trackers, cfg, out_dir=out, start_s=start, end_s=end,
                             sinks=sinks, progress=bar)
-    console = Console(soft_wrap=True, markup=False)
+    console = Console(soft_wrap=True, highlight=False)
     for line in summary_lines(result.summary):
         console.print(line, markup=False)
     console.print(f"outputs: {result.out_dir}", markup=False)
