@@ -19,6 +19,7 @@ Choices worth knowing:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import enum
 import json
@@ -30,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -296,10 +298,15 @@ class RerunSink:
             self._lrf_cfg = self._lrf_cfgs[self._trackers[0]]
 
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        blueprint = default_blueprint(self._trackers)
-        rec.set_sinks(*self._outputs(), default_blueprint=blueprint)
-        rec.send_blueprint(blueprint)
         self.rec = rec
+        blueprint = default_blueprint(self._trackers)
+        try:
+            rec.set_sinks(*self._outputs(), default_blueprint=blueprint)
+        except BaseException:
+            self.stop()
+            self._finish_file(False, rec_alive=False)
+            raise
+        rec.send_blueprint(blueprint)
         rr.send_recording_name(meta.recording_name, recording=rec)
         self._log_properties(meta)
         self._log_static(meta)
@@ -340,12 +347,11 @@ class RerunSink:
             rec.log("events/run", rr.TextLog(self._summary_text(summary), level="INFO"))
         self._series.flush(rec)
         rec.flush()
-        if self.serve_web:
-            # The web viewer reads from the gRPC server: keep the connection until ``stop``.
-            self._finish_file(summary is not None, rec_alive=True)
+        if self.serve_web and summary is not None:
+            # The web viewer reads from the gRPC server: keep it until ``serve_forever``/``stop``.
+            self._finish_file(True, rec_alive=True)
             return
-        rec.disconnect()
-        self.rec = None
+        self.stop()
         self._finish_file(summary is not None, rec_alive=False)
 
     # ------------------------------------------------------------------ outputs
@@ -380,9 +386,10 @@ class RerunSink:
         cmd = [sys.executable, "-m", "rerun", "--serve-web", "--bind", self.bind,
                "--port", str(grpc_port), "--web-viewer-port", str(web_port)]
         self._server = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        atexit.register(self.stop)  # never leave the server behind
         host = self.bind if self.bind not in ("0.0.0.0", "::") else "127.0.0.1"
         self.grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
-        self.web_url = f"http://{host}:{web_port}/?url={self.grpc_url}"
+        self.web_url = f"http://{host}:{web_port}/?url={urllib.parse.quote(self.grpc_url, safe='')}"
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             if self._server.poll() is not None:

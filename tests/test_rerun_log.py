@@ -278,3 +278,25 @@ def test_replay_run_writes_an_rrd_that_matches_the_tables(tmp_path: Path) -> Non
     blob = out.column("/camera/image", ":blob")[0]
     assert cv2.imdecode(np.frombuffer(bytes(blob[0]), np.uint8), cv2.IMREAD_COLOR).shape == \
         (480, 640, 3)
+
+
+def test_serve_web_binds_localhost_and_stops(tmp_path: Path) -> None:
+    import urllib.parse
+    import urllib.request
+
+    sink = RerunSink(serve_web=True, web_port=0, rrd_path=tmp_path / "web.rrd")
+    try:
+        sink.open(_meta())
+        for frame, steps in _frames()[:2]:
+            sink.frame(frame, steps)
+        sink.close({})
+        assert sink.web_url is not None
+        url = urllib.parse.urlsplit(sink.web_url)
+        assert url.hostname == "127.0.0.1"
+        assert urllib.parse.parse_qs(url.query)["url"] == [sink.grpc_url]
+        with urllib.request.urlopen(f"http://127.0.0.1:{url.port}/", timeout=10) as resp:
+            assert resp.status == 200
+        assert (tmp_path / "web.rrd").exists()
+    finally:
+        sink.stop()
+    assert sink._server is None
