@@ -28,3 +28,13 @@ def test_write_replaces(tmp_path: Path) -> None:
     target = tmp_path / "sub" / "out.txt"
     atomic_write_text(target, "new")
     assert target.read_text() == "new"
+
+
+def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
+    import os
+
+    target = tmp_path / "perm.txt"
+    atomic_write_text(target, "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask
