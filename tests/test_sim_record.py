@@ -1,0 +1,123 @@
+"""Simulated recordings: deterministic payloads, and every format reads back with its roles."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+from typer.testing import CliRunner
+
+from replay.cli import app
+from replay.config import FramesConfig
+from replay.frames import open_frames
+from replay.info import recording_info
+from replay.sim.record import simulate
+from replay.sim.scenario import OutputFormat, Scenario, builtin_scenario
+
+pytest.importorskip("pybullet")
+
+ROLES = {
+    "scan": "/scan_raw",
+    "image": "/usb_cam/image_raw/compressed",
+    "camera_info": "/usb_cam/camera_info",
+    "odom": "/mobile_base_controller/odom",
+    "tf": "/tf",
+    "tf_static": "/tf_static",
+    "truth_target": "/ground_truth/target",
+    "truth_others": "/ground_truth/others",
+}
+SHORT_S = 0.5
+
+
+def _scenario(name: str, *, seed: int = 0, fmt: OutputFormat = OutputFormat.MCAP) -> Scenario:
+    base = builtin_scenario("hard_crossing")  # a distractor, so /ground_truth/others has poses
+    people = tuple(dataclasses.replace(p, start_s=0.0, route=((2.0, -0.9), (2.0, 0.9)))
+                   for p in base.people)
+    return dataclasses.replace(base, name=name, seed=seed, format=fmt, people=people)
+
+
+def _payloads(path: Path) -> dict[str, list[tuple[int, str]]]:
+    out: dict[str, list[tuple[int, str]]] = defaultdict(list)
+    with AnyReader([path]) as reader:
+        for conn, t, raw in reader.messages():
+            out[conn.topic].append((t, hashlib.sha256(bytes(raw)).hexdigest()))
+    return dict(out)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("sim")
+    made = {}
+    for key, seed, fmt in (("a", 0, OutputFormat.MCAP), ("b", 0, OutputFormat.MCAP),
+                           ("c", 1, OutputFormat.MCAP), ("sqlite3", 0, OutputFormat.SQLITE3)):
+        made[key] = simulate(_scenario(f"run_{key}", seed=seed, fmt=fmt), out,
+                             duration_s=SHORT_S).path
+    scenario = Path(__file__).parents[1] / "replay/sim/scenarios/hard_crossing.toml"
+    result = CliRunner().invoke(app, ["sim", str(scenario), "--seed", "4", "--duration-s", "0.3",
+                                      "--format", "ros1", "--out", str(out / "cli")])
+    assert result.exit_code == 0, result.output
+    made["ros1"] = out / "cli" / "hard_crossing_s004.bag"
+    return made
+
+
+def test_same_seed_same_payloads_other_seed_differs(runs: dict[str, Path]) -> None:
+    a, b, c = (_payloads(runs[k]) for k in "abc")
+    assert a == b
+    assert set(a) == set(c) == set(ROLES.values())
+    assert a["/scan_raw"] != c["/scan_raw"]  # other noise
+    assert a["/tf"] == c["/tf"]  # the motion does not depend on the seed
+    assert len(a["/scan_raw"]) == 6
+    assert len(a["/mobile_base_controller/odom"]) == 26
+    assert len(a["/usb_cam/image_raw/compressed"]) == 6
+
+
+@pytest.mark.parametrize("key", ["a", "sqlite3", "ros1"])
+def test_every_format_reads_back_with_its_roles(runs: dict[str, Path], key: str) -> None:
+    path = runs[key]
+    info = recording_info(path, FramesConfig())
+    assert {k: (v or "").lstrip("/") for k, v in info.roles.items() if k in ROLES} == {
+        k: v.lstrip("/") for k, v in ROLES.items()}
+    assert info.rig_source == "tf_static+camera_info"
+    with open_frames(path, FramesConfig()) as frames:
+        got = list(frames)
+        meta = frames.meta
+    assert meta.format == {"a": "ros2-mcap", "sqlite3": "ros2-sqlite3", "ros1": "ros1"}[key]
+    assert len(got) == (4 if key == "ros1" else 6)
+    for f in got:
+        assert f.scan.ranges_m.size == 683
+        assert f.image is not None
+        assert f.image.bgr.shape == (480, 640, 3)
+        assert f.pose is not None
+        assert f.truth is not None
+        assert f.truth.target_xy_m is not None
+        if key != "ros1":  # the CLI run keeps the scenario's late-starting distractor
+            assert f.truth.others_xy_m.shape == (1, 2)
+    # the recorded rig is the tiago-webcam profile
+    assert meta.rig.laser_in_base.translation.tolist() == pytest.approx([0.202, 0.0, 0.10])
+    assert meta.rig.camera_in_base.translation.tolist() == pytest.approx([0.20, 0.0, 0.40])
+    assert meta.rig.camera.hfov_deg == pytest.approx(60.0)
+
+
+def test_replay_info_cli_on_a_simulated_recording(runs: dict[str, Path]) -> None:
+    result = CliRunner().invoke(app, ["info", str(runs["sqlite3"]), "--json"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.output)
+    assert doc["scan"]["beams"] == 683
+    assert doc["image"]["width"] == 640
+    assert doc["image"]["height"] == 480
+    assert doc["problems"] == []
+
+
+def test_sample_recordings_are_small_and_sorted() -> None:
+    root = Path(__file__).parents[1] / "recordings"
+    samples = sorted(p for p in root.iterdir() if p.is_dir() and p.name != "scenarios")
+    if not samples:
+        pytest.skip("no sample recordings")
+    assert samples[0].name.startswith("01_paper_trousers_v0.5")
+    size = sum(f.stat().st_size for p in samples for f in p.rglob("*") if f.is_file())
+    assert size <= 25 * 1024 * 1024
