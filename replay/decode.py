@@ -129,6 +129,10 @@ def decode_raw(data: bytes, width: int, height: int, step: int, encoding: str,
     return np.asarray(cv2.cvtColor(img, code), dtype=np.uint8)
 
 
+#: Leading bytes of the compressed payloads; a cheap check at pairing time, before any decoding.
+IMAGE_MAGIC = {"jpeg": b"\xff\xd8", "png": b"\x89PNG"}
+
+
 def compressed_kind(fmt: str) -> str:
     """``"jpeg"`` or ``"png"`` from real-world format strings ("bgr8; jpeg compressed bgr8")."""
     low = fmt.lower()
@@ -161,6 +165,9 @@ def image(msg: Any, msgtype: str) -> CameraImage:
         encoding = str(msg.format)
         kind = compressed_kind(encoding) if encoding else "jpeg"
         encoding = encoding or kind
+        if not data.startswith(IMAGE_MAGIC[kind]) and not data.startswith(
+                tuple(IMAGE_MAGIC.values())):
+            raise DecodeError(f"compressed image is neither JPEG nor PNG data ({len(data)} bytes)")
 
         def decoder() -> ImageArray:
             return decode_compressed(data)

@@ -402,24 +402,28 @@ class FrameStream:
             duration_s=src.duration_s, scan_count=sum(c.count for c in self.conns["scan"]),
         )
 
-    def _first(self, role: str, limit: int = 1) -> list[Any]:
-        """The first ``limit`` decodable messages of a role (for the rig), or [].
+    def _prefetch(self, limits: dict[str, int]) -> dict[str, list[Any]]:
+        """The first decodable messages of some roles (for the rig), in one short read.
 
-        Stops at the topic's message count or ``STATIC_WINDOW_NS`` into the recording, so the
-        rig never costs a pass over the whole file.
+        Stops once every role has its ``limits`` (or all its messages), or ``STATIC_WINDOW_NS``
+        into the recording, so the rig never costs a pass over the whole file.
         """
-        out: list[Any] = []
-        conns = self.conns.get(role)
+        out: dict[str, list[Any]] = {role: [] for role in limits}
+        role_of = {id(c): role for role in limits for c in self.conns.get(role, ())}
+        want = {role: min(n, sum(c.count for c in self.conns.get(role, ()))) for role, n in
+                limits.items()}
+        conns = [c for role in limits for c in self.conns.get(role, ())]
         if not conns:
             return out
-        limit = min(limit, sum(c.count for c in conns)) or limit
         stop = self.source.start_ns + STATIC_WINDOW_NS
-        for seen, (conn, log_ns, raw) in enumerate(self.source.messages(conns), 1):
-            try:
-                out.append(self.source.deserialize(raw, conn))
-            except Exception:  # an undecodable message is skipped here
-                continue
-            if len(out) >= limit or seen >= limit * 4 or log_ns > stop:
+        for conn, log_ns, raw in self.source.messages(conns):
+            role = role_of[id(conn)]
+            if len(out[role]) < want[role]:
+                try:
+                    out[role].append(self.source.deserialize(raw, conn))
+                except Exception:  # an undecodable message is skipped here
+                    want[role] -= 1
+            if log_ns > stop or all(len(out[r]) >= n for r, n in want.items()):
                 break
         return out
 
@@ -427,20 +431,21 @@ class FrameStream:
         if self.cfg.rig:
             return build_rig(self.cfg, static_edges=(), camera=None, laser_frame=None,
                              camera_frame=None)
+        first = self._prefetch({"tf_static": MAX_STATIC_MESSAGES, "camera_info": 1, "scan": 1,
+                                "image": 1})
         edges: list[decode.TfEdge] = []
-        for msg in self._first("tf_static", MAX_STATIC_MESSAGES):
+        for msg in first["tf_static"]:
             edges.extend(decode.tf_message(msg))
         camera = None
-        info = self._first("camera_info")
+        info = first["camera_info"]
         if info:
             try:
                 camera = decode.camera_info(info[0])
             except DecodeError as err:
                 log.warning("%s: camera_info unusable (%s); using the rig profile", self.path,
                             err.reason)
-        scans = self._first("scan")
+        scans, images = first["scan"], first["image"]
         laser_frame = decode.frame_name(scans[0].header.frame_id) if scans else None
-        images = self._first("image")
         camera_frame = decode.frame_name(images[0].header.frame_id) if images else None
         if camera_frame is None and info:
             camera_frame = decode.frame_name(info[0].header.frame_id)
@@ -580,8 +585,9 @@ class FrameStream:
             img = decode.image(msg, msgtype)
         except DecodeError as err:
             self.stats.undecodable_images += 1
-            log.warning("%s: image at %d ns is unusable (%s); frame has no image", self.path,
-                        track.t[k], err.reason)
+            (log.warning if self.stats.undecodable_images == 1 else log.debug)(
+                "%s: image at %d ns is unusable (%s); frame has no image (further ones are "
+                "counted, see replay info)", self.path, track.t[k], err.reason)
             return None
         if self.stats.collect:
             self.stats.skews_ms.append(abs(track.t[k] - stamp) / 1e6)

@@ -48,6 +48,7 @@ class BagSpec:
     clock_offset_s: float = 0.0  # header stamps minus log times
     extra_topics: dict[str, str] = field(default_factory=dict)
     legacy_tf: bool = False
+    broken_images: bool = False  # every other compressed image is empty or garbage
     noisy_images: bool = False  # incompressible pixels, so recordings span several chunks
 
 
@@ -152,7 +153,10 @@ def tiago_bag(path: Path, fmt: BagFormat = BagFormat.MCAP, spec: BagSpec | None 
                 if compressed:
                     ok, buf = cv2.imencode(".jpg" if s.image == "jpeg" else ".png", bgr)
                     assert ok
-                    msg = m.compressed_image(t + off, "usb_cam_optical_frame", buf.tobytes(),
+                    payload = buf.tobytes()
+                    if s.broken_images and i % 2:
+                        payload = b"" if i % 4 == 1 else b"\xff\xd8 not really a jpeg"
+                    msg = m.compressed_image(t + off, "usb_cam_optical_frame", payload,
                                              s.image_format or s.image)
                 else:
                     msg = m.image(t + off, "usb_cam_optical_frame", _raw_image(bgr, s.image),

@@ -74,10 +74,13 @@ def test_compressed_formats(fmt: str) -> None:
 
 
 def test_images_decode_lazily_and_bad_ones_raise_decode_error() -> None:
-    img = decode.image(ROS2.compressed_image(7, "cam", b"not a jpeg", "jpeg"),
+    img = decode.image(ROS2.compressed_image(7, "cam", b"\xff\xd8 cut short", "jpeg"),
                        "sensor_msgs/msg/CompressedImage")
     with pytest.raises(DecodeError, match="undecodable"):
         _ = img.bgr
+    with pytest.raises(DecodeError, match="neither JPEG nor PNG"):
+        decode.image(ROS2.compressed_image(7, "cam", b"plain text", "jpeg"),
+                     "sensor_msgs/msg/CompressedImage")
     with pytest.raises(DecodeError, match="empty"):
         decode.image(ROS2.compressed_image(7, "cam", b"", "jpeg"),
                      "sensor_msgs/msg/CompressedImage")

@@ -11,7 +11,7 @@ import pytest
 from bags import NS, T0_NS, BagSpec, tiago_bag
 
 from replay.config import Clock, FramesConfig, TopicsConfig
-from replay.errors import RoleError
+from replay.errors import ReplayError, RoleError
 from replay.frames import find_roles, open_frames
 from replay.rig import BODY_FROM_OPTICAL
 from replay.sources import source_for
@@ -164,12 +164,37 @@ def test_start_and_end_seconds(root: Path) -> None:
     assert (frames[0].log_ns - T0_NS) / NS == pytest.approx(0.3, abs=1e-3)
 
 
-def test_special_ranges_and_undecodable_images(root: Path, caplog: pytest.LogCaptureFixture
-                                               ) -> None:
+def test_special_ranges_are_nan(root: Path) -> None:
     spec = dataclasses.replace(SPEC, special_ranges=True, image="jpeg")
     _, frames, _ = _frames(_bag(root, "special.bag", spec, BagFormat.ROS1))
     assert np.isnan(frames[0].scan.ranges_m[:5]).all()
     assert np.isfinite(frames[0].scan.ranges_m[5:]).all()
+
+
+def test_empty_or_undecodable_images_never_break_the_frames(
+        root: Path, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="replay")
+    spec = dataclasses.replace(SPEC, broken_images=True)
+    _, frames, stats = _frames(_bag(root, "broken.bag", spec, BagFormat.ROS1))
+    assert len(frames) == 10
+    # images 1, 5, 9 are empty (no image); 3 and 7 start like a JPEG but are garbage
+    assert [f.image is not None for f in frames[:4]] == [True, False, True, True]
+    assert stats.undecodable_images == 3
+    assert sum("unusable" in r.message for r in caplog.records) == 1  # one warning, then counted
+    assert frames[0].image is not None
+    assert frames[0].image.bgr.shape == (48, 64, 3)
+    garbage = frames[3].image
+    assert garbage is not None
+    with pytest.raises(ReplayError, match="undecodable"):  # fails only when decoded
+        _ = garbage.bgr
+
+
+@pytest.mark.parametrize("encoding", ["rgb8", "mono16", "yuv422_yuy2", "png"])
+def test_image_encodings_through_a_bag(root: Path, encoding: str) -> None:
+    spec = dataclasses.replace(SPEC, image=encoding, duration_s=0.3)
+    _, frames, _ = _frames(_bag(root, f"enc_{encoding}.bag", spec, BagFormat.ROS1))
+    assert frames[1].image is not None
+    assert frames[1].image.bgr.shape == (48, 64, 3)
 
 
 def test_truncated_recording_yields_frames_and_one_warning(root: Path, tmp_path: Path,
