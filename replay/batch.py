@@ -367,8 +367,21 @@ class LocalExecutor:
         pass
 
 
+def call_in_fresh_process(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a freshly spawned plain Python process (what a local unit gets)."""
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        return pool.submit(fn, *args).result()
+
+
 class RayExecutor:
     """Ray tasks with ``max_calls=1``, so every unit gets a fresh worker process.
+
+    A Ray worker is not a plain process: Ray's own start-up has run in it. Measured here (OpenCV
+    5.1, Ray 2.61), ``mil`` gives different results, and different ones from run to run, when
+    TrackerMIL runs in the Ray worker itself, and the local results when it runs in a process
+    spawned from that worker. So each task spawns one plain child for its unit: the same
+    environment as a local unit, hence the same results.
 
     ``address``: ``"auto"`` (a running cluster, e.g. after ``ray start --head``),
     ``"ray://host:port"`` (Ray Client), or ``"local"``/None (start a private local Ray, or use the
@@ -397,8 +410,8 @@ class RayExecutor:
     def map(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]
             ) -> Iterator[tuple[int, Any]]:
         ray = self._ray
-        remote = ray.remote(max_calls=1, num_cpus=1)(fn)
-        pending = {remote.remote(*a): i for i, a in enumerate(args)}
+        remote = ray.remote(max_calls=1, num_cpus=1)(call_in_fresh_process)
+        pending = {remote.remote(fn, *a): i for i, a in enumerate(args)}
         try:
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)

@@ -8,7 +8,7 @@ import pandas as pd
 from synth import SynthSpec, Walker, write_recording
 
 #: Seconds per recording: enough frames for both trackers to lock on, short enough for CI.
-DURATION_S = 3.0
+DURATION_S = 2.0
 
 
 def write_corpus(folder: Path, n: int = 3) -> list[Path]:

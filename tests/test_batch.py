@@ -187,3 +187,15 @@ def test_cli_batch_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
     both = CliRunner().invoke(app, ["batch", str(tmp_path), "--out", str(tmp_path / "o"),
                                     "--workers", "2", "--ray", "auto"])
     assert both.exit_code == 2 and "either --workers or --ray" in both.output
+
+
+def test_batch_tables_equal_a_plain_run(one_worker, corpus: list[Path], tmp_path: Path) -> None:
+    from replay.runner import run_replay
+
+    plain = run_replay(corpus[0], TRACKERS, ReplayConfig(), out_dir=tmp_path)
+    df = one_worker.results
+    for tracker in TRACKERS:
+        [row] = df[(df["recording"] == corpus[0].stem) & (df["tracker"] == tracker)].itertuples()
+        rel = json.loads(row.tables)[tracker]
+        pd.testing.assert_frame_equal(pd.read_parquet(one_worker.out_dir / row.unit_dir / rel),
+                                      pd.read_parquet(plain.tables[tracker]))
