@@ -303,7 +303,7 @@ class ViewerCursor:
 
     ``rerun.notebook.TimeUpdateEvent`` carries only ``time``; the timeline comes from the last
     ``TimelineChangeEvent``. On the ``ros_time`` timeline ``time`` is nanoseconds since the epoch
-    (a float); on the ``frame`` timeline it is the frame index, mapped to a stamp through
+    (a float, so exact to about 0.3 us); on the ``frame`` timeline it is the frame index, mapped to a stamp through
     ``frame_stamps_ns`` (a run table's ``stamp_ns`` column).
     """
 
@@ -338,8 +338,6 @@ class ViewerCursor:
         if self.timeline != "ros_time":
             raise AnnotationError(f"the time cursor is on timeline {self.timeline!r}; "
                                   "switch to ros_time or frame")
-        if abs(self.time) < 1e12:  # seconds, as some viewer versions report
-            return round(self.time * 1e9)
         return round(self.time)
 
     def selected_tracker(self, trackers: Sequence[str]) -> str | None:

@@ -350,9 +350,11 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
 
 
 def ensure_run(recording: Path | None = None, trackers: Sequence[str] = ("alg1", "mil"), *,
-               runs_root: Path | None = None, cfg: ReplayConfig | None = None) -> RunFolder:
-    """The run folder of ``recording`` (default: the bundled sample), replaying it once with a
-    Rerun file when it has no tables yet. For notebooks that start from a recording."""
+               runs_root: Path | None = None, cfg: ReplayConfig | None = None,
+               end_s: float | None = None) -> RunFolder:
+    """The run folder of ``recording`` (default: the bundled sample), replaying it once (up to
+    ``end_s``) with a Rerun file when it has no tables yet. For notebooks that start from a
+    recording."""
     from replay.rerun_log import RerunSink
     from replay.runner import run_folder, run_replay
     from replay.samples import default_sample
@@ -362,5 +364,5 @@ def ensure_run(recording: Path | None = None, trackers: Sequence[str] = ("alg1",
     folder = run_folder(rec, cfg, runs_root)
     if not all((folder / f"{t}.parquet").is_file() for t in trackers):
         sink = RerunSink(rrd_path=folder / "replay.rrd", annotations=load_annotations(rec))
-        run_replay(rec, list(trackers), cfg, out_dir=runs_root, sinks=[sink])
+        run_replay(rec, list(trackers), cfg, out_dir=runs_root, end_s=end_s, sinks=[sink])
     return _load_folder(folder)

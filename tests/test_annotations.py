@@ -167,7 +167,7 @@ def test_parse_time_rejects_garbage() -> None:
 @pytest.mark.parametrize("event", [
     {"type": "time_update", "time": T0_NS + 3 * NS, "timeline": "ros_time"},
     SimpleNamespace(time=T0_NS + 3 * NS, timeline="ros_time"),
-    {"time": float(T0_NS + 3 * NS) / NS},  # seconds
+    {"time": float(T0_NS + 3 * NS)},  # a float of ns, as the viewer sends it
 ])
 def test_mark_from_viewer_event(recording: Path, event) -> None:
     ev = mark_from_viewer_event(recording, event, tracker="mil", note="from the viewer")

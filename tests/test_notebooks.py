@@ -37,7 +37,7 @@ def run_env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
 
         rec = root / samples[0].name  # a copy, so the test's annotations stay out of the repo
         (shutil.copytree if samples[0].is_dir() else shutil.copy2)(samples[0], rec)
-        run = ensure_run(rec, runs_root=root / "runs")
+        run = ensure_run(rec, runs_root=root / "runs", end_s=3.0)  # a short window: fast
         return {"REPLAY_RUN_DIR": str(run.path), "REPLAY_RECORDING": str(rec)}
     rec = root / "walk"
     write_recording(rec, SynthSpec(duration_s=0.5, images=False))
