@@ -302,9 +302,9 @@ class ViewerCursor:
     """The time cursor and selection of a Rerun notebook viewer, fed by ``Viewer.on_event``.
 
     ``rerun.notebook.TimeUpdateEvent`` carries only ``time``; the timeline comes from the last
-    ``TimelineChangeEvent``. On the ``ros_time`` timeline ``time`` is nanoseconds since the epoch
-    (a float, so exact to about 0.3 us); on the ``frame`` timeline it is the frame index, mapped to a stamp through
-    ``frame_stamps_ns`` (a run table's ``stamp_ns`` column).
+    ``TimelineChangeEvent``. On the ``ros_time`` timeline ``time`` is ns since the epoch (a
+    float, so exact to about 0.3 us); on the ``frame`` timeline it is the frame index, mapped to
+    a stamp through ``frame_stamps_ns`` (a run table's ``stamp_ns`` column).
     """
 
     timeline: str = "ros_time"
