@@ -130,6 +130,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--format", default="mcap", choices=[f.value for f in BagFormat])
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--child", nargs=2)
     args = ap.parse_args()
     if args.child:
@@ -145,16 +146,20 @@ def main() -> None:
               f"in {time.perf_counter() - t:.1f} s")
         frame_pass(short)  # warm caches (typestore code generation, page cache)
         bare_pass(short)
-        times = {"frames": [], "bare": []}
-        for _ in range(3):
+        # interleaved repeats, best of each: the machine may be shared; CPU time is less noisy
+        cpu: dict[str, list[float]] = {"frames": [], "bare": []}
+        wall: dict[str, list[float]] = {"frames": [], "bare": []}
+        for _ in range(args.repeats):
             for name, fn in (("frames", frame_pass), ("bare", bare_pass)):
-                t = time.perf_counter()
+                c, w = time.process_time(), time.perf_counter()
                 fn(long)
-                times[name].append(time.perf_counter() - t)
-        tf, tb = min(times["frames"]), min(times["bare"])
+                cpu[name].append(time.process_time() - c)
+                wall[name].append(time.perf_counter() - w)
         n = frame_pass(long)
-        print(f"frame assembly: {tf:.3f} s for {n} frames ({n / tf:.0f} frames/s); bare AnyReader "
-              f"loop: {tb:.3f} s; ratio {tf / tb:.2f} (target <= 1.5)")
+        for label, data in (("cpu", cpu), ("wall", wall)):
+            tf, tb = min(data["frames"]), min(data["bare"])
+            print(f"{label} time: frame assembly {tf:.3f} s for {n} frames ({n / tf:.0f} frames/s);"
+                  f" bare AnyReader loop {tb:.3f} s; ratio {tf / tb:.2f} (target <= 1.5)")
         for mode in ("rss", "tracemalloc"):
             a, b = _measure(short, mode), _measure(long, mode)
             print(f"peak memory ({mode}): 1x {a / 2**20:.1f} MiB, 10x {b / 2**20:.1f} MiB; "

@@ -366,7 +366,7 @@ class FrameStream:
 
     # ------------------------------------------------------------------ open
     def __enter__(self) -> FrameStream:
-        self.source.__enter__()
+        self.source = self.source.__enter__()  # a folder may hand over to a stream reader
         try:
             self._open()
         except BaseException:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -197,14 +198,23 @@ def test_image_encodings_through_a_bag(root: Path, encoding: str) -> None:
     assert frames[1].image.bgr.shape == (48, 64, 3)
 
 
-def test_truncated_recording_yields_frames_and_one_warning(root: Path, tmp_path: Path,
+@pytest.mark.parametrize(("name", "fmt"), [("big.bag", BagFormat.ROS1),
+                                           ("bigdir", BagFormat.MCAP)])
+def test_truncated_recording_yields_frames_and_one_warning(root: Path, tmp_path: Path, name: str,
+                                                           fmt: BagFormat,
                                                            caplog: pytest.LogCaptureFixture
                                                            ) -> None:
     spec = BagSpec(duration_s=1.0, image="bgr8", image_size=(320, 240), noisy_images=True)
-    whole = _bag(root, "big.bag", spec, BagFormat.ROS1)
-    cut = tmp_path / "cut.bag"
-    data = whole.read_bytes()
-    cut.write_bytes(data[: int(len(data) * 0.6)])
+    whole = _bag(root, name, spec, fmt)
+    cut = tmp_path / name
+    if whole.is_dir():
+        shutil.copytree(whole, cut)
+        inner = next(cut.glob("*.mcap"))
+    else:
+        inner = cut
+        shutil.copy(whole, cut)
+    data = inner.read_bytes()
+    inner.write_bytes(data[: int(len(data) * 0.6)])
     caplog.set_level(logging.WARNING, logger="replay")
     _, frames, _ = _frames(cut)
     assert 0 < len(frames) < 10

@@ -55,7 +55,14 @@ class _FolderSource(Ros2Source):
         fallback = McapSource(files[0], fmt="ros2-mcap")
         fallback.__enter__()
         fallback.path = self.path
+        self._fallback = fallback  # closed with this source
         return fallback
+
+    def close(self) -> None:
+        super().close()
+        fallback = getattr(self, "_fallback", None)
+        if fallback is not None:
+            fallback.close()
 
 
 register_format(Format("ros1", _is_file(".bag"), Ros1Source))
