@@ -12,6 +12,7 @@ Without PATHs it writes short synthetic recordings (tests/synth.py) into a temp 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -66,7 +67,9 @@ def main() -> None:
         t1, r1 = _timed(paths, tmp / "w1", LocalExecutor(1))
         t2, r2 = _timed(paths, tmp / "w2", LocalExecutor(2))
         same = r1.results.equals(r2.results)
-        print(f"units: {units} ({len(paths)} recordings x {len(TRACKERS)} trackers)")
+        print(f"units: {units} ({len(paths)} recordings x {len(TRACKERS)} trackers), "
+              f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} "
+              "(other work on the machine lowers the ratio)")
         print(f"local 1 worker : {t1:7.2f} s  ({units / t1:.3f} units/s)")
         print(f"local 2 workers: {t2:7.2f} s  ({units / t2:.3f} units/s)")
         print(f"throughput 2 vs 1 workers: {t1 / t2:.2f}x (target >= 1.8x on 2 cores)")

@@ -199,3 +199,16 @@ def test_batch_tables_equal_a_plain_run(one_worker, corpus: list[Path], tmp_path
         rel = json.loads(row.tables)[tracker]
         pd.testing.assert_frame_equal(pd.read_parquet(one_worker.out_dir / row.unit_dir / rel),
                                       pd.read_parquet(plain.tables[tracker]))
+
+
+def test_protocol_markdown_says_how_to_make_the_full_table() -> None:
+    from replay.protocol import PAPER_RUNS, protocol_markdown
+
+    table = "# Accuracy\n\n| | alg1 0.5 |\n|---|---|\n"
+    reduced = protocol_markdown(table, runs=2, duration_s=30, seed=0, recordings=8, units=16)
+    assert "`replay protocol --runs 2 --duration-s 30 --out DIR`" in reduced
+    assert "reduced protocol" in reduced and "`replay protocol --out DIR`" in reduced
+    assert reduced.endswith("| | alg1 0.5 |\n|---|---|\n") and "# Accuracy" not in reduced
+    full = protocol_markdown(table, runs=PAPER_RUNS, duration_s=None, seed=0, recordings=200,
+                             units=400)
+    assert "reduced" not in full and "200 recordings" in full

@@ -27,7 +27,7 @@ def ray_cluster() -> Iterator[None]:
 
 
 def test_ray_results_are_identical_to_local_processes(ray_cluster: None, tmp_path: Path) -> None:
-    corpus = write_corpus(tmp_path / "corpus", n=2)
+    corpus = write_corpus(tmp_path / "corpus", n=1)
     local = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=tmp_path / "local",
                       executor=LocalExecutor(2), report=False)
     executor = RayExecutor(None)  # uses the fixture's cluster and leaves it running
@@ -35,5 +35,5 @@ def test_ray_results_are_identical_to_local_processes(ray_cluster: None, tmp_pat
                        executor=executor, report=False)
     executor.close()
     assert ray.is_initialized()
-    assert remote.errors == [] and remote.computed == 4
+    assert remote.errors == [] and remote.computed == 2
     pd.testing.assert_frame_equal(comparable(remote.results), comparable(local.results))

@@ -103,3 +103,17 @@ def test_three_trial_sweep_writes_best_config_plot_and_holdout(tmp_path: Path) -
     with pytest.raises(ConfigError, match="holds a study over"):
         run_sweep(corpus, _space(tmp_path, '"alg1.K" = {low = 50, high = 100}'), ReplayConfig(),
                   out_dir=out, trials=3, executor=ex)
+
+
+def test_cli_sweep_bad_space_is_one_line_exit_2(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from replay.cli import app
+
+    rec = tmp_path / "a.mcap"
+    rec.write_bytes(b"never read: the space is checked first")
+    space = _space(tmp_path, '"alg1.theta" = {low = 60, high = 20}')
+    result = CliRunner().invoke(app, ["batch", str(rec), "--sweep", str(space), "--trials", "3",
+                                      "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert "space.toml: alg1.theta: low (60) must be below high (20)" in result.output
