@@ -14,14 +14,25 @@ Without PATH it replays the first sample recording in recordings/.
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 
+def _cpu_s() -> float:
+    """CPU seconds used so far by this process and its finished children."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        use = resource.getrusage(who)
+        total += use.ru_utime + use.ru_stime
+    return total
+
+
 def _once(path: Path, trackers: list[str], level: str, end_s: float | None,
-          isolate: bool = True) -> tuple[float, int]:
+          isolate: bool = True) -> tuple[float, float, int]:
     from replay.config import ReplayConfig
     from replay.runner import run_replay
 
@@ -31,11 +42,11 @@ def _once(path: Path, trackers: list[str], level: str, end_s: float | None,
             from replay.rerun_log import LogLevel, RerunSink
 
             sinks.append(RerunSink(rrd_path=Path(tmp) / "replay.rrd", level=LogLevel(level)))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         result = run_replay(path, trackers, ReplayConfig(), out_dir=Path(tmp), end_s=end_s,
                             sinks=sinks, isolate=isolate)
-        wall = time.perf_counter() - t0
-    return wall, int(result.summary["recording"]["frames"])
+        wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
+    return wall, cpu, int(result.summary["recording"]["frames"])
 
 
 def main() -> None:
@@ -47,14 +58,16 @@ def main() -> None:
     from replay.samples import default_sample
 
     path = args.path or default_sample()
-    print(f"recording: {path}  (Rerun: {args.log_level})")
+    print(f"recording: {path}  (Rerun: {args.log_level}; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     cases = [("alg1", ["alg1"], True), ("mil", ["mil"], True), ("alg1+mil", ["alg1", "mil"], True),
              ("alg1+mil, one process", ["alg1", "mil"], False)]
     walls: dict[str, float] = {}
     for label, trackers, isolate in cases:
-        wall, frames = _once(path, trackers, args.log_level, args.end, isolate)
+        wall, cpu, frames = _once(path, trackers, args.log_level, args.end, isolate)
         walls[label] = wall
-        print(f"{label:>24}: {frames} frames in {wall:6.2f} s = {frames / wall:6.1f} frames/s")
+        print(f"{label:>24}: {frames} frames in {wall:6.2f} s = {frames / wall:6.1f} frames/s"
+              f" (CPU {cpu:6.2f} s, all processes)")
     pair = walls["alg1+mil"] / (walls["alg1"] + walls["mil"])
     slowest = walls["alg1+mil"] / max(walls["alg1"], walls["mil"])
     print(f"two trackers / (alg1 + mil alone): {pair:.2f}  (0.5 = perfect overlap)")

@@ -285,3 +285,16 @@ def test_unknown_tracker_is_a_config_error(rec: Path, tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match="unknown tracker 'nope'"):
         run_replay(rec, ["nope"], ReplayConfig(), out_dir=tmp_path)
+
+
+def test_truncated_recording_gives_the_frames_read(tmp_path: Path, scripted: Any,
+                                                   caplog: pytest.LogCaptureFixture) -> None:
+    rec = write_recording(tmp_path / "cut.mcap", SynthSpec(duration_s=3.0)).path
+    with open(rec, "r+b") as fh:
+        fh.truncate(int(rec.stat().st_size * 0.6))
+    with caplog.at_level("WARNING", logger="replay"):
+        res = run_replay(rec, ["scripted"], config(), out_dir=tmp_path / "runs")
+    n = res.summary["recording"]["frames"]
+    assert 0 < n < 30
+    assert len(pd.read_parquet(res.tables["scripted"])) == n
+    assert sum("truncated" in r.getMessage() for r in caplog.records) == 1
