@@ -1,4 +1,4 @@
-"""A tiny corpus for the batch, sweep and Ray tests: short synthetic recordings named like a suite."""
+"""A tiny corpus for the batch, sweep and Ray tests: short synthetic recordings, suite names."""
 
 from __future__ import annotations
 

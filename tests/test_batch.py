@@ -135,8 +135,8 @@ def test_two_workers_give_results_identical_to_one(one_worker, corpus: list[Path
 def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Path],
                                                     tmp_path: Path) -> None:
     out = tmp_path / "out"
-    code = ("import sys; from replay.cli import main; sys.argv = ['replay', 'batch', *sys.argv[1:]];"
-            " main()")
+    code = ("import sys; from replay.cli import main;"
+            " sys.argv = ['replay', 'batch', *sys.argv[1:]]; main()")
     args = [sys.executable, "-c", code, *map(str, corpus), "--out", str(out), "--workers", "1",
             "--no-report"]
     proc = subprocess.Popen(args, start_new_session=True, stdout=subprocess.DEVNULL,
@@ -173,7 +173,8 @@ def test_cli_batch_prints_mu_and_writes_results(one_worker, corpus: list[Path]) 
     result = CliRunner().invoke(app, ["batch", str(corpus[0].parent), "--out",
                                       str(one_worker.out_dir), "--workers", "2"])
     assert result.exit_code == 0, result.output
-    assert "4 cached" in result.output and "results:" in result.output
+    assert "4 cached" in result.output
+    assert "results:" in result.output
     assert (one_worker.out_dir / "report").is_dir()
 
 
@@ -186,7 +187,8 @@ def test_cli_batch_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
     assert "none.mcap: no such file" in result.output
     both = CliRunner().invoke(app, ["batch", str(tmp_path), "--out", str(tmp_path / "o"),
                                     "--workers", "2", "--ray", "auto"])
-    assert both.exit_code == 2 and "either --workers or --ray" in both.output
+    assert both.exit_code == 2
+    assert "either --workers or --ray" in both.output
 
 
 def test_batch_tables_equal_a_plain_run(one_worker, corpus: list[Path], tmp_path: Path) -> None:
@@ -207,8 +209,11 @@ def test_protocol_markdown_says_how_to_make_the_full_table() -> None:
     table = "# Accuracy\n\n| | alg1 0.5 |\n|---|---|\n"
     reduced = protocol_markdown(table, runs=2, duration_s=30, seed=0, recordings=8, units=16)
     assert "`replay protocol --runs 2 --duration-s 30 --out DIR`" in reduced
-    assert "reduced protocol" in reduced and "`replay protocol --out DIR`" in reduced
-    assert reduced.endswith("| | alg1 0.5 |\n|---|---|\n") and "# Accuracy" not in reduced
+    assert "reduced protocol" in reduced
+    assert "`replay protocol --out DIR`" in reduced
+    assert reduced.endswith("| | alg1 0.5 |\n|---|---|\n")
+    assert "# Accuracy" not in reduced
     full = protocol_markdown(table, runs=PAPER_RUNS, duration_s=None, seed=0, recordings=200,
                              units=400)
-    assert "reduced" not in full and "200 recordings" in full
+    assert "reduced" not in full
+    assert "200 recordings" in full

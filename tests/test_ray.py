@@ -35,5 +35,6 @@ def test_ray_results_are_identical_to_local_processes(ray_cluster: None, tmp_pat
                        executor=executor, report=False)
     executor.close()
     assert ray.is_initialized()
-    assert remote.errors == [] and remote.computed == 2
+    assert remote.errors == []
+    assert remote.computed == 2
     pd.testing.assert_frame_equal(comparable(remote.results), comparable(local.results))

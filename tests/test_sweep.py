@@ -10,10 +10,10 @@ from batch_corpus import write_corpus
 
 pytest.importorskip("optuna")
 
-from replay.batch import LocalExecutor, Recording  # noqa: E402
-from replay.config import ReplayConfig, config_hash, load_config  # noqa: E402
-from replay.errors import ConfigError  # noqa: E402
-from replay.sweep import load_space, run_sweep, split_holdout, to_toml  # noqa: E402
+from replay.batch import LocalExecutor, Recording
+from replay.config import ReplayConfig, config_hash, load_config
+from replay.errors import ConfigError
+from replay.sweep import load_space, run_sweep, split_holdout, to_toml
 
 
 def _space(tmp_path: Path, text: str) -> Path:
@@ -87,9 +87,11 @@ def test_three_trial_sweep_writes_best_config_plot_and_holdout(tmp_path: Path) -
                        holdout=0.34, seed=0)
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["trials"] == 3
-    assert len(summary["search_recordings"]) == 2 and len(summary["holdout_recordings"]) == 1
+    assert len(summary["search_recordings"]) == 2
+    assert len(summary["holdout_recordings"]) == 1
     assert 0.0 <= result.search_value <= 1.0
-    assert result.holdout_value is not None and 0.0 <= result.holdout_value <= 1.0
+    assert result.holdout_value is not None
+    assert 0.0 <= result.holdout_value <= 1.0
     best = load_config(out / "best_config.toml").tracker("alg1")
     assert best.theta == result.best_params["alg1.theta"]
     assert best.lambda_6 == result.best_params["alg1.lambda_6"]
@@ -99,7 +101,8 @@ def test_three_trial_sweep_writes_best_config_plot_and_holdout(tmp_path: Path) -
     # resumable: asking for 3 trials again runs none
     again = run_sweep(corpus, space, ReplayConfig(), out_dir=out, trials=3, executor=ex,
                       holdout=0.34, seed=0)
-    assert again.trials == 3 and again.best_params == result.best_params
+    assert again.trials == 3
+    assert again.best_params == result.best_params
     with pytest.raises(ConfigError, match="holds a study over"):
         run_sweep(corpus, _space(tmp_path, '"alg1.K" = {low = 50, high = 100}'), ReplayConfig(),
                   out_dir=out, trials=3, executor=ex)
