@@ -285,21 +285,23 @@ def _plot_error_vs_distance(frames: Mapping[str, pd.DataFrame], path: Path) -> N
         ok = np.isfinite(dist) & np.isfinite(err)
         if not ok.any():
             continue
-        d, e = dist[ok].to_numpy(), err[ok]
+        d, e = dist[ok].to_numpy(), np.maximum(err[ok], 0.01)
         ax.scatter(d, e, s=2, alpha=0.15)
-        edges = np.arange(0.0, math.ceil(d.max() / 0.25) * 0.25 + 0.25, 0.25)
-        which = np.digitize(d, edges)
+        # 12 bins over the distances seen (a following robot keeps the person near one range).
+        edges = np.linspace(d.min(), d.max() + 1e-9, 13) if d.max() > d.min() else np.array(
+            [d.min() - 0.05, d.max() + 0.05])
+        which = np.clip(np.digitize(d, edges) - 1, 0, len(edges) - 2)
         centers, med = [], []
         for b in np.unique(which):
             sel = which == b
             if sel.sum() >= 3:
-                centers.append(edges[b - 1] + 0.125)
+                centers.append(float(edges[b] + edges[b + 1]) / 2)
                 med.append(float(np.median(e[sel])))
-        ax.plot(centers, med, "-o", markersize=3, label=f"{t} (median per 0.25 m)")
+        ax.plot(centers, med, "-o", markersize=3, label=f"{t} (median per bin)")
     ax.axhline(0.75, color="grey", ls="--", lw=1, label="fp_radius_m 0.75")
     ax.set_xlabel("person's distance from the robot, m")
-    ax.set_ylabel("error to truth, m")
-    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel("error to truth, m (log)")
+    ax.set_yscale("log")
     ax.legend(fontsize=8)
     _save(fig, path)
     plt.close(fig)
