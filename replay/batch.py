@@ -385,7 +385,9 @@ class RayExecutor:
 
     ``address``: ``"auto"`` (a running cluster, e.g. after ``ray start --head``),
     ``"ray://host:port"`` (Ray Client), or ``"local"``/None (start a private local Ray, or use the
-    one this process already initialised). The cluster's workers need ``replay`` installed.
+    one this process already initialised). On a cluster of several machines every node needs
+    ``replay`` installed and the recordings and ``DIR`` at the same paths (a shared filesystem):
+    a unit reads its recording and writes its folder under ``DIR/units`` where it runs.
     """
 
     def __init__(self, address: str | None = "auto", *, num_cpus: int | None = None) -> None:
