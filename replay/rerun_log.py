@@ -26,6 +26,7 @@ import json
 import logging
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -385,7 +386,10 @@ class RerunSink:
             9090 if self.web_port is None else _free_port(self.bind))
         cmd = [sys.executable, "-m", "rerun", "--serve-web", "--bind", self.bind,
                "--port", str(grpc_port), "--web-viewer-port", str(web_port)]
-        self._server = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        # Its own process group: ``python -m rerun`` runs the viewer binary as a child, and
+        # ``stop`` must end both.
+        self._server = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                        start_new_session=True)
         atexit.register(self.stop)  # never leave the server behind
         host = self.bind if self.bind not in ("0.0.0.0", "::") else "127.0.0.1"
         self.grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
@@ -418,14 +422,18 @@ class RerunSink:
         if self.rec is not None:
             self.rec.disconnect()
             self.rec = None
-        if self._server is not None:
-            self._server.terminate()
-            try:
-                self._server.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._server.kill()
-                self._server.wait()
-            self._server = None
+        server, self._server = self._server, None
+        if server is not None:
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(server.pid, sig)
+                try:
+                    server.wait(timeout=5)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(server.pid, signal.SIGKILL)  # the binary may outlive its wrapper
 
     def _finish_file(self, ok: bool, *, rec_alive: bool) -> None:
         tmp, self._tmp = self._tmp, None
