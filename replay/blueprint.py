@@ -22,8 +22,12 @@ def _always(timeline: str) -> rr.VisibleTimeRange:
     )
 
 
-def default_blueprint(trackers: Sequence[str]) -> rrb.Blueprint:
-    """The default layout for a run of ``trackers``."""
+def default_blueprint(trackers: Sequence[str], *, live: bool = False) -> rrb.Blueprint:
+    """The default layout for a run of ``trackers``.
+
+    A live viewer follows the newest frame; a file opens paused, so a ``#when=`` viewer URL
+    fragment or the user's scrubbing decides the time shown.
+    """
     ts = list(trackers)
     lrf = rrb.Spatial2DView(
         name="LRF_img",
@@ -94,5 +98,6 @@ def default_blueprint(trackers: Sequence[str]) -> rrb.Blueprint:
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline="ros_time"),
+        rrb.TimePanel(state="collapsed", timeline="ros_time",
+                      play_state="following" if live else "paused"),
     )

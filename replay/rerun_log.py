@@ -105,11 +105,15 @@ def entity_paths(trackers: Sequence[str], level: LogLevel = LogLevel.FULL) -> li
 
 
 def _turbo(values: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]:
-    """The turbo colour ramp at ``values`` in [0, 1], as (N, 3) RGB."""
+    """The turbo colour ramp at ``values`` in [0, 1], as (N, 3) RGB.
+
+    Only turbo's bright middle (0.1..0.9) is used: its dark ends vanish on LRF_img's black.
+    """
     import cv2
 
     lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8).reshape(-1, 1), cv2.COLORMAP_TURBO)
-    idx = np.clip(np.round(np.asarray(values) * 255), 0, 255).astype(np.int64)
+    ramp = 0.1 + 0.8 * np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
+    idx = np.round(ramp * 255).astype(np.int64)
     return np.ascontiguousarray(lut.reshape(256, 3)[idx, ::-1])
 
 
@@ -300,7 +304,7 @@ class RerunSink:
 
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
         self.rec = rec
-        blueprint = default_blueprint(self._trackers)
+        blueprint = default_blueprint(self._trackers, live=self.spawn or self.serve_web)
         try:
             rec.set_sinks(*self._outputs(), default_blueprint=blueprint)
         except BaseException:
