@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -55,15 +56,14 @@ def laser_scan(msg: Any) -> Scan:
     Invalid returns are kept as NaN, never clamped to a range limit, so a tracker cannot mistake
     a missing return for an obstacle at the limit.
     """
-    ranges = np.asarray(msg.ranges, dtype=np.float64).copy()
+    ranges = np.array(msg.ranges, dtype=np.float64)
     rmin, rmax = float(msg.range_min), float(msg.range_max)
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(ranges) | (ranges <= 0.0)
-        if math.isfinite(rmin):
-            bad |= ranges < rmin
-        if math.isfinite(rmax) and rmax > 0:
-            bad |= ranges > rmax
-    ranges[bad] = np.nan
+    lo = rmin if math.isfinite(rmin) and rmin > 0 else 0.0
+    hi = rmax if math.isfinite(rmax) and rmax > 0 else math.inf
+    valid = (ranges >= lo) & (ranges <= hi) & (ranges > 0.0)  # NaN compares False: invalid
+    if hi == math.inf:
+        valid &= ranges < math.inf
+    ranges[~valid] = np.nan
     return Scan(
         stamp_ns=stamp_ns(msg), frame_id=frame_name(msg.header.frame_id),
         angle_min=float(msg.angle_min), angle_increment=float(msg.angle_increment),
@@ -155,8 +155,12 @@ def decode_compressed(data: bytes) -> ImageArray:
     return np.asarray(img, dtype=np.uint8)
 
 
-def image(msg: Any, msgtype: str) -> CameraImage:
-    """An Image or CompressedImage as a CameraImage whose pixels decode only when asked."""
+def image(msg: Any, msgtype: str, *, path: Path | None = None) -> CameraImage:
+    """An Image or CompressedImage as a CameraImage whose pixels decode only when asked.
+
+    Cheap checks (empty, wrong magic, short raw data) raise DecodeError now; a payload that
+    only fails inside the codec raises DecodeError (naming ``path``) when ``.bgr`` is read.
+    """
     data = np.ascontiguousarray(msg.data, dtype=np.uint8).tobytes()
     if not data:
         raise DecodeError("empty image")
@@ -170,7 +174,7 @@ def image(msg: Any, msgtype: str) -> CameraImage:
             raise DecodeError(f"compressed image is neither JPEG nor PNG data ({len(data)} bytes)")
 
         def decoder() -> ImageArray:
-            return decode_compressed(data)
+            return _named(decode_compressed, path, data)
     else:
         encoding = str(msg.encoding)
         width, height, step = int(msg.width), int(msg.height), int(msg.step)
@@ -178,9 +182,21 @@ def image(msg: Any, msgtype: str) -> CameraImage:
         check_raw(len(data), width, height, step, encoding)
 
         def decoder() -> ImageArray:
-            return decode_raw(data, width, height, step, encoding, bigendian=bigendian)
+            return _named(decode_raw, path, data, width, height, step, encoding,
+                          bigendian=bigendian)
     return CameraImage(stamp_ns=stamp_ns(msg), frame_id=frame_name(msg.header.frame_id),
                        encoding=encoding, data=data, decoder=decoder)
+
+
+def _named(fn: Callable[..., ImageArray], path: Path | None, *args: Any, **kw: Any
+           ) -> ImageArray:
+    """Run a decoder; any failure is a one-line DecodeError naming the recording."""
+    try:
+        return fn(*args, **kw)
+    except DecodeError as err:
+        raise DecodeError(err.reason, path=path) from err
+    except Exception as err:
+        raise DecodeError(f"undecodable image ({err})", path=path) from err
 
 
 # --------------------------------------------------------------------------- geometry
@@ -207,10 +223,15 @@ def camera_info(msg: Any) -> CameraModel:
     return CameraModel(width, height, K.reshape(3, 3), D5)
 
 
+def odometry_xyyaw(msg: Any) -> tuple[float, float, float]:
+    """Odometry -> (x, y, yaw) of the base in odom; the cheap form the frame buffers keep."""
+    p = msg.pose.pose
+    return float(p.position.x), float(p.position.y), yaw_of(p.orientation)
+
+
 def odometry(msg: Any) -> tuple[int, Pose2D]:
     """Odometry -> (stamp_ns, base pose in odom)."""
-    p = msg.pose.pose
-    return stamp_ns(msg), Pose2D(float(p.position.x), float(p.position.y), yaw_of(p.orientation))
+    return stamp_ns(msg), Pose2D(*odometry_xyyaw(msg))
 
 
 TfEdge = tuple[int, str, str, Transform]

@@ -39,6 +39,8 @@ LOOKAHEAD_NS = 2 * NS
 HOLD_NS = 200_000_000
 #: Samples further apart than this are not interpolated between.
 MAX_GAP_NS = 1 * NS
+#: Frame buffers are pruned every this many frames (they hold a second or two of messages).
+PRUNE_EVERY = 8
 #: How many tf_static messages are read for the rig, and from how far into the recording.
 MAX_STATIC_MESSAGES = 200
 STATIC_WINDOW_NS = 10 * NS
@@ -291,14 +293,15 @@ def _weight(track: Track, i: int, j: int, t: int) -> float:
 
 
 def interp_pose(track: Track, t: int) -> Pose2D | None:
+    """Linear in x and y, along the shorter arc in yaw; samples are (x, y, yaw) tuples."""
     b = track.bracket(t)
     if b is None:
         return None
     i, j = b
-    a, c = track.v[i], track.v[j]
+    (x0, y0, yaw0), (x1, y1, yaw1) = track.v[i], track.v[j]
     w = _weight(track, i, j, t)
-    dyaw = math.atan2(math.sin(c.yaw_rad - a.yaw_rad), math.cos(c.yaw_rad - a.yaw_rad))
-    return Pose2D(a.x_m + w * (c.x_m - a.x_m), a.y_m + w * (c.y_m - a.y_m), a.yaw_rad + w * dyaw)
+    dyaw = math.atan2(math.sin(yaw1 - yaw0), math.cos(yaw1 - yaw0))
+    return Pose2D(x0 + w * (x1 - x0), y0 + w * (y1 - y0), yaw0 + w * dyaw)
 
 
 def interp_xy(track: Track, t: int) -> tuple[float, float] | None:
@@ -460,7 +463,6 @@ class FrameStream:
 
     def _frames(self) -> Iterator[Frame]:
         src, cfg = self.source, self.cfg
-        use_header = cfg.clock is Clock.HEADER
         skew_ns = round(cfg.max_image_skew_ms * 1e6)
         t0 = src.start_ns
         lo = None if self.start_s is None else t0 + int(self.start_s * NS)
@@ -471,38 +473,45 @@ class FrameStream:
                 continue
             for c in conns:
                 role_of[id(c)] = role
-        wanted = [c for role, conns in self.conns.items() for c in conns if id(c) in role_of]
+        wanted = [c for conns in self.conns.values() for c in conns if id(c) in role_of]
+        active = {role_of[id(c)] for c in wanted}
         tracks = {r: Track() for r in ("image", "odom", "tf", "truth_target", "truth_others")}
+        pose_track = tracks["odom"] if "odom" in active else tracks["tf"]
+        # what a waiting scan needs from each stream before it can be paired
+        waits = [(tracks[r], skew_ns if r == "image" else 0) for r in sorted(active) if r in tracks]
         pending: list[_Pending] = []
+        handlers = self._handlers(cfg.clock is Clock.HEADER, tracks, pending)
         warned: set[str] = set()
         last_emitted = -(2**63)
         index = 0
 
+        # The stream that held the oldest scan back last time, and the stamp it must reach:
+        # checked per message instead of every stream (the hot path of a replay).
+        blocker: list[Any] = [None, 0]
+
         def ready(p: _Pending, log_now: int) -> bool:
             if log_now - p.log_ns > LOOKAHEAD_NS:
                 return True
-            need = {"image": p.stamp + skew_ns, "odom": p.stamp, "tf": p.stamp,
-                    "truth_target": p.stamp, "truth_others": p.stamp}
-            return all(tr.ended or tr.latest >= need[r] or r not in active
-                       for r, tr in tracks.items())
-
-        active = {role_of[id(c)] for c in wanted}
+            for tr, off in waits:
+                if not tr.ended and tr.latest < p.stamp + off:
+                    blocker[0], blocker[1] = tr, p.stamp + off
+                    return False
+            blocker[0] = None
+            return True
 
         def emit(p: _Pending) -> Frame:
             nonlocal index, last_emitted
-            scan = p.scan
             if p.stamp < last_emitted:
                 self.stats.late_scans += 1
             last_emitted = max(last_emitted, p.stamp)
             img = self._pair_image(tracks["image"], p.stamp, skew_ns)
-            pose = interp_pose(tracks["odom"] if "odom" in active else tracks["tf"], p.stamp)
             truth = None
             target = interp_xy(tracks["truth_target"], p.stamp)
             others = interp_others(tracks["truth_others"], p.stamp)
             if target is not None or others is not None:
                 truth = Truth(target, others if others is not None else np.zeros((0, 2)))
-            frame = Frame(index=index, stamp_ns=p.stamp, log_ns=p.log_ns, scan=scan, image=img,
-                          pose=pose, truth=truth)
+            frame = Frame(index=index, stamp_ns=p.stamp, log_ns=p.log_ns, scan=p.scan, image=img,
+                          pose=interp_pose(pose_track, p.stamp), truth=truth)
             index += 1
             self.stats.frames += 1
             self.stats.with_image += img is not None
@@ -513,20 +522,21 @@ class FrameStream:
                 p = pending.pop(0)
                 if (lo is None or p.log_ns >= lo) and (hi is None or p.log_ns < hi):
                     yield emit(p)
-            horizon = pending[0].stamp if pending else last_emitted
-            keep = horizon - max(skew_ns, HOLD_NS) - MAX_GAP_NS
-            for tr in tracks.values():
-                tr.prune(keep)
+            if index % PRUNE_EVERY == 0 or final:
+                horizon = pending[0].stamp if pending else last_emitted
+                keep = horizon - max(skew_ns, HOLD_NS) - MAX_GAP_NS
+                for tr in tracks.values():
+                    tr.prune(keep)
 
         log_now = t0
+        deserialize = src.deserialize
         for conn, log_ns, raw in src.messages(wanted):
-            log_now = max(log_now, log_ns)
+            if log_ns > log_now:
+                log_now = log_ns
             if hi is not None and log_ns >= hi + LOOKAHEAD_NS:
                 break
-            role = role_of[id(conn)]
             try:
-                msg = src.deserialize(raw, conn)
-                self._add(role, msg, log_ns, use_header, tracks, pending)
+                handlers[role_of[id(conn)]](deserialize(raw, conn), log_ns)
             except Exception as err:  # a damaged message is skipped, the replay goes on
                 self.stats.undecodable[conn.topic] = self.stats.undecodable.get(conn.topic, 0) + 1
                 if conn.topic not in warned:
@@ -535,46 +545,61 @@ class FrameStream:
                     log.warning("%s: skipping undecodable messages on %s (%s)", self.path,
                                 conn.topic, " ".join(text.split())[:120])
                 continue
-            if role == "scan" or (pending and ready(pending[0], log_now)):
-                yield from flush(log_now, False)
+            if pending:
+                held = blocker[0]
+                if (held is None or held.latest >= blocker[1]
+                        or log_now - pending[0].log_ns > LOOKAHEAD_NS) and ready(pending[0],
+                                                                                 log_now):
+                    yield from flush(log_now, False)
         for tr in tracks.values():
             tr.ended = True
         yield from flush(log_now, True)
 
-    def _add(self, role: str, msg: Any, log_ns: int, use_header: bool,
-             tracks: dict[str, Track], pending: list[_Pending]) -> None:
-        def when(stamp: int) -> int:
-            return stamp if use_header else log_ns
+    def _handlers(self, use_header: bool, tracks: dict[str, Track], pending: list[_Pending]
+                  ) -> dict[str, Callable[[Any, int], None]]:
+        """Per role: take a deserialised message (and its log time) into the buffers."""
+        stats = self.stats
+        stamp_of = decode.stamp_ns
 
-        if role == "scan":
-            scan = decode.laser_scan(msg)
-            self.stats.scans += 1
-            if self.stats.collect:
-                self.stats.clock_offsets_s.append((scan.stamp_ns - log_ns) / NS)
-            p = _Pending(when(scan.stamp_ns), log_ns, scan)
+        def scan(msg: Any, log_ns: int) -> None:
+            sc = decode.laser_scan(msg)
+            stats.scans += 1
+            if stats.collect:
+                stats.clock_offsets_s.append((sc.stamp_ns - log_ns) / NS)
+            p = _Pending(sc.stamp_ns if use_header else log_ns, log_ns, sc)
             if p.stamp < self._max_scan_stamp:
-                self.stats.nonmonotonic_scans += 1
-            self._max_scan_stamp = max(self._max_scan_stamp, p.stamp)
+                stats.nonmonotonic_scans += 1
+            else:
+                self._max_scan_stamp = p.stamp
             i = len(pending)
             while i > 0 and pending[i - 1].stamp > p.stamp:
                 i -= 1
             pending.insert(i, p)
-        elif role == "image":
-            tracks["image"].add(when(decode.stamp_ns(msg)), (msg, self.conns["image"][0].msgtype))
-        elif role == "odom":
-            stamp, pose = decode.odometry(msg)
-            tracks["odom"].add(when(stamp), pose)
-        elif role == "tf":
-            for stamp, parent, child, tf in decode.tf_message(msg):
+
+        image_type = self.conns["image"][0].msgtype if "image" in self.conns else ""
+
+        def image(msg: Any, log_ns: int) -> None:
+            tracks["image"].add(stamp_of(msg) if use_header else log_ns, (msg, image_type))
+
+        def odom(msg: Any, log_ns: int) -> None:
+            tracks["odom"].add(stamp_of(msg) if use_header else log_ns, decode.odometry_xyyaw(msg))
+
+        def tf(msg: Any, log_ns: int) -> None:
+            for stamp, parent, child, t in decode.tf_message(msg):
                 if parent == ODOM_FRAME and child in BASE_FRAMES:
-                    tracks["tf"].add(when(stamp), Pose2D(float(tf.translation[0]),
-                                                         float(tf.translation[1]), tf.yaw_rad))
-        elif role == "truth_target":
+                    xyyaw = (float(t.translation[0]), float(t.translation[1]), t.yaw_rad)
+                    tracks["tf"].add(stamp if use_header else log_ns, xyyaw)
+
+        def target(msg: Any, log_ns: int) -> None:
             stamp, xy = decode.pose_stamped(msg)
-            tracks["truth_target"].add(when(stamp), xy)
-        elif role == "truth_others":
+            tracks["truth_target"].add(stamp if use_header else log_ns, xy)
+
+        def others(msg: Any, log_ns: int) -> None:
             stamp, arr = decode.pose_array(msg)
-            tracks["truth_others"].add(when(stamp), arr)
+            tracks["truth_others"].add(stamp if use_header else log_ns, arr)
+
+        return {"scan": scan, "image": image, "odom": odom, "tf": tf, "truth_target": target,
+                "truth_others": others}
 
     def _pair_image(self, track: Track, stamp: int, skew_ns: int) -> CameraImage | None:
         k = track.nearest(stamp, skew_ns)
@@ -582,7 +607,7 @@ class FrameStream:
             return None
         msg, msgtype = track.v[k]
         try:
-            img = decode.image(msg, msgtype)
+            img = decode.image(msg, msgtype, path=self.path)
         except DecodeError as err:
             self.stats.undecodable_images += 1
             (log.warning if self.stats.undecodable_images == 1 else log.debug)(
@@ -591,20 +616,7 @@ class FrameStream:
             return None
         if self.stats.collect:
             self.stats.skews_ms.append(abs(track.t[k] - stamp) / 1e6)
-        return CameraImage(stamp_ns=img.stamp_ns, frame_id=img.frame_id, encoding=img.encoding,
-                           data=img.data, decoder=_safe_decoder(img, self.path))
-
-
-def _safe_decoder(img: CameraImage, path: Path) -> Callable[[], Any]:
-    """Decoding errors name the recording (the frame pipeline turns them into 'no image')."""
-    def run() -> Any:
-        try:
-            return img.decoder()
-        except DecodeError as err:
-            raise DecodeError(err.reason, path=path) from err
-        except Exception as err:
-            raise DecodeError(f"undecodable image ({err})", path=path) from err
-    return run
+        return img
 
 
 def open_frames(path: str | Path, cfg: FramesConfig, *, start_s: float | None = None,
