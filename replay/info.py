@@ -1,13 +1,30 @@
 """What is in a recording: topics, roles, scan and image geometry, sync, clock, rig, problems.
 
-``recording_info`` is the library behind ``replay info``; its ``to_dict()`` is the documented
-``--json`` output (DESIGN 11). Problems a user should know about are reported, not raised: only
-input that cannot be read at all (missing path, not a recording, unreadable) raises.
+``recording_info`` is the library behind ``replay info``; its ``to_dict()`` is the documented,
+stable ``--json`` output (DESIGN 11):
+
+- ``path``, ``format`` (ros1, ros2-sqlite3, ros2-mcap, db3, mcap-ros2, mcap-ros1),
+  ``duration_s``, ``message_count``;
+- ``topics``: ``[{name, type, count, rate_hz}]`` (rate null below two messages);
+- ``roles``: role -> topic as recorded, or null;
+- ``scan``: ``beams``, ``angle_min``, ``angle_max``, ``range_min``, ``range_max``,
+  ``invalid_fraction`` (share of returns that are NaN after decoding), plus ``angle_increment``
+  and ``frame_id``; null without a scan topic;
+- ``image``: ``encoding``, and ``width``/``height`` when the first paired image decodes;
+- ``sync``: ``median_skew_ms``, ``max_skew_ms`` (scan to paired image), ``image_share`` (share
+  of scans with an image), ``max_image_skew_ms`` (the limit used);
+- ``clock``: ``offset_median_s`` (scan header stamp minus log time, median), ``mode``;
+- ``rig_source`` (e.g. "tf_static+camera_info", "profile:tiago-webcam"), ``rig`` (a summary);
+- ``frames`` (count), ``problems`` (one sentence each).
+
+Non-finite numbers are written as null. Problems a user should know about are reported, not
+raised: only input that cannot be read at all (missing path, not a recording) raises.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,14 +70,25 @@ class RecordingInfo:
     problems: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        return _finite({
             "path": self.path, "format": self.format, "duration_s": round(self.duration_s, 6),
             "message_count": self.message_count,
             "topics": [vars(t) for t in self.topics],
             "roles": self.roles, "scan": self.scan, "image": self.image, "sync": self.sync,
             "clock": self.clock, "rig_source": self.rig_source, "rig": self.rig,
             "frames": self.frames, "problems": self.problems,
-        }
+        })
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN or infinity: such numbers become null."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _topics(src: Source) -> list[TopicInfo]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import shutil
 import tempfile
@@ -35,6 +36,10 @@ def _seeds() -> dict[str, bytes]:
             SEEDS["real.bag"] = real.read_bytes()[:200_000]
         shutil.rmtree(tmp)
     return SEEDS
+
+
+def _info_json(path: Path) -> None:
+    json.dumps(recording_info(path).to_dict(), allow_nan=False)
 
 
 def _read_all(path: Path) -> None:
@@ -72,7 +77,7 @@ def test_mutated_recordings_raise_only_replay_errors(
         path.write_bytes(bytes(data))
         logging.getLogger("replay").setLevel(logging.CRITICAL)
         try:
-            for run in (_read_all, recording_info):
+            for run in (_read_all, _info_json):
                 message = ""
                 try:
                     run(path)
