@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from replay.cli import app
 from replay.config import FramesConfig
+from replay.errors import ScenarioError
 from replay.frames import open_frames
 from replay.info import recording_info
 from replay.sim.record import simulate
@@ -121,3 +122,19 @@ def test_sample_recordings_are_small_and_sorted() -> None:
     assert samples[0].name.startswith("01_paper_trousers_v0.5")
     size = sum(f.stat().st_size for p in samples for f in p.rglob("*") if f.is_file())
     assert size <= 25 * 1024 * 1024
+
+
+def test_closed_loop_follow_drives_from_the_tracker(tmp_path: Path) -> None:
+    sc = builtin_scenario("paper")
+    sc = dataclasses.replace(sc, name="loop", robot=dataclasses.replace(sc.robot, follow="mil"),
+                             camera=dataclasses.replace(sc.camera, enabled=False))
+    path = simulate(sc, tmp_path, duration_s=5.0).path
+    with open_frames(path, FramesConfig()) as frames:
+        got = list(frames)
+    start, end = got[0].pose, got[-1].pose
+    assert start is not None
+    assert end is not None
+    assert end.x_m - start.x_m > 0.3  # it moved towards what the tracker reported
+    with pytest.raises(ScenarioError, match=r"robot\.follow: 'nobody'"):
+        simulate(dataclasses.replace(sc, name="nobody", robot=dataclasses.replace(
+            sc.robot, follow="nobody")), tmp_path, duration_s=0.2)

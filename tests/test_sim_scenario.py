@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from typer.testing import CliRunner
 from replay.cli import app
 from replay.errors import ScenarioError
 from replay.sim.motion import Polyline, Walk, follow
+from replay.sim.record import IMAGE, ODOM, SCAN, events
 from replay.sim.scenario import (
     FIG1E_ROUTE,
     Clothing,
@@ -141,3 +144,18 @@ def test_follower_keeps_its_distance_within_limits() -> None:
     x, y, _ = track.pose(44.0)
     assert 18.0 < x < 30.0
     assert y > 1.2
+
+
+def test_sensor_schedule_and_camera_rate() -> None:
+    sc = scenario_from_dict({"camera": {"rate_hz": 30.0}})
+    kinds = [k for _, k in events(sc, 1.0)]
+    assert (kinds.count(ODOM), kinds.count(SCAN), kinds.count(IMAGE)) == (51, 11, 31)
+    stamps = [t for t, _ in events(sc, 1.0)]
+    assert stamps == sorted(stamps)
+    assert stamps[-1] == 1_000_000_000
+
+
+def test_pybullet_is_imported_lazily() -> None:
+    code = ("import sys, replay.cli, replay.sim.record, replay.sim.suites; "
+            "sys.exit('pybullet' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -40,6 +40,9 @@ def register(app: typer.Typer) -> None:
             "--duration-s", min=0.1, help="Cut every scenario short (seconds).")] = None,
         fmt: Annotated[str | None, typer.Option("--format", help="mcap | sqlite3 | ros1.")] = None,
         camera_hz: Annotated[float | None, typer.Option("--camera-hz", help="10 or 30.")] = None,
+        follow: Annotated[str | None, typer.Option(
+            "--follow", help="oracle (drive from truth, default) or a tracker (alg1, mil) "
+            "driving the robot in closed loop.")] = None,
     ) -> None:
         """Simulate scenarios in PyBullet and write recordings with ground truth."""
         from replay.sim.record import simulate
@@ -63,7 +66,7 @@ def register(app: typer.Typer) -> None:
             scenarios = [base] if runs == 1 and seed is None else [
                 dataclasses.replace(base, seed=first + i, name=f"{base.name}_s{first + i:03d}")
                 for i in range(runs)]
-        scenarios = [_override(sc, fmt, camera_hz) for sc in scenarios]
+        scenarios = [_override(sc, fmt, camera_hz, follow) for sc in scenarios]
         console = Console(stderr=True)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("sim s"), TimeElapsedColumn(), console=console) as bar:
@@ -84,7 +87,10 @@ def register(app: typer.Typer) -> None:
     del sim_cmd
 
 
-def _override(sc: Scenario, fmt: str | None, camera_hz: float | None) -> Scenario:
+def _override(sc: Scenario, fmt: str | None, camera_hz: float | None,
+              follow: str | None) -> Scenario:
+    if follow is not None:
+        sc = dataclasses.replace(sc, robot=dataclasses.replace(sc.robot, follow=follow))
     if fmt is not None:
         sc = dataclasses.replace(sc, format=OutputFormat(fmt))
     if camera_hz is not None:

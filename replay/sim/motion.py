@@ -8,6 +8,7 @@ along a piecewise-linear route at the scenario speed; the legs come from the moc
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -135,43 +136,122 @@ def robot_start(route: Polyline, robot: Robot) -> tuple[float, float, float]:
     return float(x0 - back * math.cos(heading)), float(y0 - back * math.sin(heading)), heading
 
 
-def follow(target: Walk, robot: Robot, duration_s: float, *, dt_s: float = 0.005) -> RobotTrack:
-    """Drive a differential-drive base from truth so it keeps ``follow_distance_m`` behind.
+class Follower:
+    """The follower's control law, stepped in time; it only knows what it was shown.
+
+    It keeps the trail of target positions it was shown (truth for the oracle, a tracker's
+    estimates in closed loop), steers at the trail point half the centre distance behind the
+    latest one (so it turns corners where the person did instead of cutting them), and sets its
+    speed from the straight-line gap minus the follow distance, plus the target's speed along the
+    trail over the last ``SPEED_WINDOW_S``. It never reverses. Speeds and accelerations respect
+    the TIAGo Base limits. Without a target it brakes to a stop.
 
     The follow distance (like the start gap) is measured from the robot's front edge to the
-    ground point under the pelvis, so at 1 m a camera at the front sees the legs and the hips.
-    The robot steers at the point of the target's own path half the centre distance behind the
-    target (so it turns corners where the person did instead of cutting them), and sets its speed
-    from the straight-line gap minus the follow distance plus the target's own speed. It never
-    reverses. Speeds and accelerations respect the TIAGo Base limits.
+    ground point under the pelvis; at the default 1.2 m a camera at the front sees legs and hips.
     """
-    x, y, yaw = robot_start(target.route, robot)
-    keep_m = robot.radius_m + robot.follow_distance_m  # centre to pelvis
-    trail = Polyline.of(np.vstack([[x, y], target.route.points]))
-    offset = trail.length_m - target.route.length_m
+
+    SPEED_WINDOW_S = 0.5
+    K_V, K_W, W_ACCEL = 1.2, 3.0, 6.0
+
+    def __init__(self, robot: Robot, start: tuple[float, float, float]) -> None:
+        self.robot = robot
+        self.keep_m = robot.radius_m + robot.follow_distance_m  # centre to pelvis
+        self.x, self.y, self.yaw = start
+        self.v = self.w = 0.0
+        self._xy: list[tuple[float, float]] = [(self.x, self.y)]
+        self._s: list[float] = [0.0]
+        self._t: list[float] = [0.0]
+
+    def see(self, t_s: float, xy: tuple[float, float]) -> None:
+        """Add a target position to the trail."""
+        step = math.dist(xy, self._xy[-1])
+        if step > 0.005:
+            self._xy.append((float(xy[0]), float(xy[1])))
+            self._s.append(self._s[-1] + step)
+            self._t.append(t_s)
+
+    def _trail_at(self, s_m: float) -> tuple[float, float]:
+        s = min(max(s_m, 0.0), self._s[-1])
+        i = max(bisect.bisect_right(self._s, s) - 1, 0)
+        if i >= len(self._s) - 1:
+            return self._xy[-1]
+        a = (s - self._s[i]) / (self._s[i + 1] - self._s[i])
+        (x0, y0), (x1, y1) = self._xy[i], self._xy[i + 1]
+        return x0 + a * (x1 - x0), y0 + a * (y1 - y0)
+
+    def _target_speed(self, t_s: float) -> float:
+        i = bisect.bisect_left(self._t, t_s - self.SPEED_WINDOW_S)
+        if i >= len(self._t) - 1:
+            return 0.0
+        return (self._s[-1] - self._s[i]) / max(t_s - self._t[i], self.SPEED_WINDOW_S)
+
+    def step(self, t_s: float, dt_s: float, *, has_target: bool = True) -> None:
+        """Advance by ``dt_s`` from ``t_s``."""
+        robot, x, y = self.robot, self.x, self.y
+        v_cmd = w_cmd = 0.0
+        if has_target and len(self._xy) > 1:
+            px, py = self._xy[-1]
+            gx, gy = self._trail_at(self._s[-1] - 0.5 * self.keep_m)
+            gap = math.hypot(px - x, py - y)
+            alpha = wrap_angle(math.atan2(gy - y, gx - x) - self.yaw)
+            if math.hypot(gx - x, gy - y) < 0.05:
+                alpha = wrap_angle(math.atan2(py - y, px - x) - self.yaw)
+            v_cmd = (self.K_V * (gap - self.keep_m) + self._target_speed(t_s)) * max(
+                math.cos(alpha), 0.0)
+            v_cmd = 0.0 if gap < 0.8 * self.keep_m else min(max(v_cmd, 0.0), robot.max_v_mps)
+            w_cmd = min(max(self.K_W * alpha, -robot.max_w_radps), robot.max_w_radps)
+        a_v, a_w = robot.max_accel_mps2 * dt_s, self.W_ACCEL * dt_s
+        self.v += min(max(v_cmd - self.v, -a_v), a_v)
+        self.w += min(max(w_cmd - self.w, -a_w), a_w)
+        self.yaw = wrap_angle(self.yaw + self.w * dt_s)
+        self.x += self.v * math.cos(self.yaw) * dt_s
+        self.y += self.v * math.sin(self.yaw) * dt_s
+
+
+def follow(target: Walk, robot: Robot, duration_s: float, *, dt_s: float = 0.005) -> RobotTrack:
+    """The oracle follower: a Follower shown the truth every ``dt_s``, sampled into a track."""
+    f = Follower(robot, robot_start(target.route, robot))
     n = math.ceil(duration_s / dt_s) + 2
     xs, ys, yaws, vs, ws = (np.empty(n) for _ in range(5))
-    v = w = 0.0
-    k_v, k_w, w_accel = 1.2, 3.0, 6.0
     for i in range(n):
-        xs[i], ys[i], yaws[i], vs[i], ws[i] = x, y, yaw, v, w
+        xs[i], ys[i], yaws[i], vs[i], ws[i] = f.x, f.y, f.yaw, f.v, f.w
         t = i * dt_s
-        s_t = float(target.s_at(t)) + offset
-        px, py = trail.at(s_t)
-        gx, gy = trail.at(s_t - 0.5 * keep_m)
-        gap = math.hypot(px - x, py - y)
-        alpha = wrap_angle(math.atan2(gy - y, gx - x) - yaw)
-        if math.hypot(gx - x, gy - y) < 0.05:
-            alpha = wrap_angle(math.atan2(py - y, px - x) - yaw)
-        v_cmd = (k_v * (gap - keep_m) + target.speed_at(t)) * max(
-            math.cos(alpha), 0.0)
-        v_cmd = min(max(v_cmd, 0.0), robot.max_v_mps)
-        if gap < keep_m * 0.8:
-            v_cmd = 0.0
-        w_cmd = min(max(k_w * alpha, -robot.max_w_radps), robot.max_w_radps)
-        v += min(max(v_cmd - v, -robot.max_accel_mps2 * dt_s), robot.max_accel_mps2 * dt_s)
-        w += min(max(w_cmd - w, -w_accel * dt_s), w_accel * dt_s)
-        yaw = wrap_angle(yaw + w * dt_s)
-        x += v * math.cos(yaw) * dt_s
-        y += v * math.sin(yaw) * dt_s
+        xy = target.route.at(float(target.s_at(t)))
+        f.see(t, (float(xy[0]), float(xy[1])))
+        f.step(t, dt_s)
     return RobotTrack(dt_s, xs, ys, yaws, vs, ws)
+
+
+class LiveTrack:
+    """The robot driven online (closed loop): same interface as RobotTrack, integrated forward
+    as sensors ask for later times; ``see``/``lose`` feed it a tracker's output."""
+
+    def __init__(self, robot: Robot, start: tuple[float, float, float], *,
+                 dt_s: float = 0.005) -> None:
+        self.follower = Follower(robot, start)
+        self.dt_s = dt_s
+        self.t_s = 0.0
+        self.has_target = False
+
+    def _advance(self, t_s: float) -> None:
+        while self.t_s + self.dt_s <= t_s + 1e-12:
+            self.follower.step(self.t_s, self.dt_s, has_target=self.has_target)
+            self.t_s += self.dt_s
+
+    def pose(self, t_s: float) -> tuple[float, float, float]:
+        self._advance(t_s)
+        f, extra = self.follower, max(t_s - self.t_s, 0.0)
+        yaw = f.yaw + f.w * extra
+        return (f.x + f.v * math.cos(yaw) * extra, f.y + f.v * math.sin(yaw) * extra,
+                wrap_angle(yaw))
+
+    def twist(self, t_s: float) -> tuple[float, float]:
+        self._advance(t_s)
+        return self.follower.v, self.follower.w
+
+    def see(self, t_s: float, xy: tuple[float, float] | None) -> None:
+        """The tracker's target at ``t_s`` in odom, or None when it has lost the person."""
+        self._advance(t_s)
+        self.has_target = xy is not None
+        if xy is not None:
+            self.follower.see(t_s, xy)

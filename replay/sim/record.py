@@ -19,13 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.errors import ScenarioError
 from replay.rig import BODY_FROM_OPTICAL, Rig, Transform, load_profile
 from replay.sim.mocap import WalkCycle
-from replay.sim.motion import RobotTrack, Walk, follow
+from replay.sim.motion import LiveTrack, RobotTrack, Walk, follow, robot_start
 from replay.sim.person import SimPerson
 from replay.sim.scenario import ImageEncoding, Scenario
 from replay.sim.sensors import CameraSensor, LaserModel, base_in_odom
 from replay.sim.world import SimWorld
+from replay.types import CameraImage, Frame, Pose2D, Scan
 
 NS = 1_000_000_000
 ODOM_FRAME, BASE_FRAME = "odom", "base_footprint"
@@ -33,6 +35,8 @@ TRUTH_TARGET, TRUTH_OTHERS, TF, TF_STATIC = (
     "/ground_truth/target", "/ground_truth/others", "/tf", "/tf_static")
 
 Progress = Callable[[float, float], None]  # (simulated seconds done, total)
+ODOM, IMAGE, SCAN = 0, 1, 2
+ORACLE = "oracle"
 
 
 def quat_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -79,16 +83,71 @@ class SimResult:
 
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """Everyone's motion over the scenario, computed before any sensor runs."""
+    """Everyone's motion over the scenario. People are computed before any sensor runs; so is
+    the robot under the oracle, while a closed-loop robot is driven as the scans come in."""
 
     target: Walk
     people: tuple[Walk, ...]
-    robot: RobotTrack
+    robot: RobotTrack | LiveTrack
 
 
 def plan(sc: Scenario, duration_s: float) -> Plan:
     target = Walk.of(sc.target)
-    return Plan(target, tuple(Walk.of(p) for p in sc.people), follow(target, sc.robot, duration_s))
+    robot: RobotTrack | LiveTrack
+    if sc.robot.follow == ORACLE:
+        robot = follow(target, sc.robot, duration_s)
+    else:
+        robot = LiveTrack(sc.robot, robot_start(target.route, sc.robot))
+    return Plan(target, tuple(Walk.of(p) for p in sc.people), robot)
+
+
+class ClosedLoop:
+    """Drives the robot from a tracker (``robot.follow = "alg1"``): each scan, with the latest
+    image and the odometry, goes through the tracker; the robot heads for its estimate and stops
+    while the tracker has none (as in the paper's experiments).
+
+    The tracker sees the JPEG as written, decoded the way ``replay`` decodes it, so replaying the
+    recording with the same tracker gives the same estimates. OpenCV's TrackerMIL draws from a
+    process-wide random state (DESIGN 6), so a closed-loop recording is reproducible when it is
+    made in a fresh process.
+    """
+
+    def __init__(self, name: str, rig: Rig, live: LiveTrack) -> None:
+        from replay.config import ReplayConfig
+        from replay.trackers import create, names
+
+        if name not in names():
+            raise ScenarioError(f"robot.follow: {name!r} is not oracle or a tracker "
+                                f"({', '.join(names())})")
+        self.tracker = create(name)
+        self.tracker.reset(rig, ReplayConfig().tracker(name))
+        self.rig, self.live = rig, live
+        self.image: CameraImage | None = None
+        self.index = 0
+
+    def see_image(self, stamp_ns: int, frame_id: str, data: bytes, encoding: str,
+                  bgr: np.ndarray) -> None:
+        import cv2
+
+        if encoding == "jpeg":
+            def decode() -> np.ndarray:
+                return np.asarray(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR))
+        else:
+            def decode() -> np.ndarray:
+                return bgr
+        self.image = CameraImage(stamp_ns, frame_id, encoding, data, decode)
+
+    def see_scan(self, stamp_ns: int, scan: Scan, pose: Pose2D) -> None:
+        image = self.image
+        if image is not None and abs(image.stamp_ns - stamp_ns) > 50_000_000:
+            image = None
+        step = self.tracker.step(Frame(self.index, stamp_ns, stamp_ns, scan, image, pose, None))
+        self.index += 1
+        xy = None
+        if step.state == "tracking" and step.target_xy_m is not None:
+            base = self.rig.laser_to_base(np.array([step.target_xy_m]))[:, :2]
+            xy = tuple(float(v) for v in pose.to_odom(base)[0])
+        self.live.see(stamp_ns / NS, xy)  # type: ignore[arg-type]
 
 
 class Simulation:
@@ -139,6 +198,11 @@ class Simulation:
     def base_pose(self, t_s: float) -> Transform:
         return base_in_odom(*self.plan.robot.pose(t_s))
 
+    def closed_loop(self) -> ClosedLoop | None:
+        if isinstance(self.plan.robot, LiveTrack):
+            return ClosedLoop(self.sc.robot.follow, self.rig, self.plan.robot)
+        return None
+
     def scan(self, t_s: float, rng: np.random.Generator) -> np.ndarray:
         self.pose_people(t_s)
         return self.laser.measure(self.world, self.base_pose(t_s), rng)
@@ -151,11 +215,12 @@ class Simulation:
 
 
 def events(sc: Scenario, duration_s: float) -> Iterator[tuple[int, int]]:
-    """(stamp_ns, kind) in time order; kinds 0 odom, 1 scan, 2 image (that order per stamp)."""
-    out = [(t, 0) for t in stamps_ns(sc.odom.rate_hz, duration_s)]
-    out += [(t, 1) for t in stamps_ns(sc.laser.rate_hz, duration_s)]
+    """(stamp_ns, kind) in time order; kinds ODOM, IMAGE, SCAN (that order per stamp, so that a
+    closed-loop tracker sees the image of its scan)."""
+    out = [(t, ODOM) for t in stamps_ns(sc.odom.rate_hz, duration_s)]
+    out += [(t, SCAN) for t in stamps_ns(sc.laser.rate_hz, duration_s)]
     if sc.camera.enabled:
-        out += [(t, 2) for t in stamps_ns(sc.camera.rate_hz, duration_s)]
+        out += [(t, IMAGE) for t in stamps_ns(sc.camera.rate_hz, duration_s)]
     return iter(sorted(out))
 
 
@@ -192,17 +257,18 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
             (0, parent, child, tf.translation.tolist(), quat_from_matrix(tf.rotation))
             for parent, child, tf in static_transforms(rig)]))
         lz = sim.laser
+        loop = sim.closed_loop()
         for stamp, kind in events(sc, sim.duration_s):
             t = stamp / NS
             log = stamp + delay_ns
-            if kind == 0:
+            if kind == ODOM:
                 x, y, yaw = sim.plan.robot.pose(t)
                 v, wz = sim.plan.robot.twist(t)
                 w.write(sc.odom.topic, log, m.odometry(stamp, ODOM_FRAME, BASE_FRAME, x=x, y=y,
                                                        yaw=yaw, vx=v, wz=wz))
                 w.write(TF, log, m.tf([(stamp, ODOM_FRAME, BASE_FRAME, (x, y, 0.0),
                                         (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))]))
-            elif kind == 1:
+            elif kind == SCAN:
                 ranges = sim.scan(t, rng)
                 (gx, gy, gh), others = sim.pose_people(t)
                 w.write(sc.laser.topic, log, m.laser_scan(
@@ -214,19 +280,29 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                 w.write(TRUTH_OTHERS, log, m.pose_array(
                     stamp, ODOM_FRAME, [(ox, oy, 0.0, oh) for ox, oy, oh in others]))
                 scans += 1
+                if loop is not None:
+                    valid = np.where(np.isfinite(ranges), ranges, np.nan)
+                    loop.see_scan(stamp, Scan(
+                        stamp, rig.laser_frame, lz.angle_min, lz.angle_increment,
+                        sc.laser.range_min_m, sc.laser.range_max_m, valid),
+                        Pose2D(*sim.plan.robot.pose(t)))
+                if progress is not None:
+                    progress(t, sim.duration_s)
             else:
                 bgr = sim.image(t)
                 if jpeg:
                     _, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY,
                                                         cam.jpeg_quality])
+                    data, encoding = buf.tobytes(), "jpeg"
                     w.write(cam.image_topic, log, m.compressed_image(stamp, rig.camera_frame,
-                                                               buf.tobytes(), "jpeg"))
+                                                                     data, encoding))
                 else:
+                    data, encoding = b"", "bgr8"
                     w.write(cam.image_topic, log, m.image(stamp, rig.camera_frame, bgr, "bgr8"))
                 w.write(cam.info_topic, log, m.camera_info(
                     stamp, rig.camera_frame, width=rig.camera.width, height=rig.camera.height,
                     K=rig.camera.K.reshape(9).tolist(), D=rig.camera.D.tolist()))
+                if loop is not None:
+                    loop.see_image(stamp, rig.camera_frame, data, encoding, bgr)
                 images += 1
-            if progress is not None and kind == 1:
-                progress(t, sim.duration_s)
     return SimResult(path, sc.name, sim.duration_s, scans, images)

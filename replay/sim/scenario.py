@@ -154,10 +154,13 @@ class Robot:
     max_v_mps: float = 1.0
     max_w_radps: float = 2.0
     max_accel_mps2: float = 1.0
-    #: Front edge of the base to the target's pelvis ground point.
-    follow_distance_m: float = 1.0
+    #: Front edge of the base to the target's pelvis ground point. 1.2 m leaves about 1 m to
+    #: the person's back and lets the camera at 40 cm see the hips (60 deg HFOV, 4:3).
+    follow_distance_m: float = 1.2
     #: The target starts this far in front of the robot's front edge (paper: 0.2 to 1.8 m).
     start_gap_m: float = 0.8
+    #: ``"oracle"`` drives from truth; a tracker name (``"alg1"``, ``"mil"``) closes the loop.
+    follow: str = "oracle"
 
 
 @dataclass(frozen=True)
