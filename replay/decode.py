@@ -60,10 +60,12 @@ def laser_scan(msg: Any) -> Scan:
     rmin, rmax = float(msg.range_min), float(msg.range_max)
     lo = rmin if math.isfinite(rmin) and rmin > 0 else 0.0
     hi = rmax if math.isfinite(rmax) and rmax > 0 else math.inf
-    valid = (ranges >= lo) & (ranges <= hi) & (ranges > 0.0)  # NaN compares False: invalid
-    if hi == math.inf:
-        valid &= ranges < math.inf
-    ranges[~valid] = np.nan
+    # NaN compares False everywhere and stays NaN; everything else outside [lo, hi] or <= 0
+    bad = ranges < lo if lo > 0 else ranges <= 0.0
+    bad |= ranges > hi if hi < math.inf else np.isinf(ranges)
+    if lo > 0:
+        bad |= np.isneginf(ranges)
+    ranges[bad] = np.nan
     return Scan(
         stamp_ns=stamp_ns(msg), frame_id=frame_name(msg.header.frame_id),
         angle_min=float(msg.angle_min), angle_increment=float(msg.angle_increment),
@@ -255,6 +257,10 @@ def pose_stamped(msg: Any) -> tuple[int, tuple[float, float]]:
 
 def pose_array(msg: Any) -> tuple[int, FloatArray]:
     """PoseArray truth -> (stamp_ns, (M, 2) positions)."""
-    xy = np.array([[float(p.position.x), float(p.position.y)] for p in msg.poses],
-                  dtype=np.float64).reshape(-1, 2)
+    poses = msg.poses
+    xy = np.empty((len(poses), 2), dtype=np.float64)
+    for k, p in enumerate(poses):
+        pos = p.position
+        xy[k, 0] = pos.x
+        xy[k, 1] = pos.y
     return stamp_ns(msg), xy

@@ -530,13 +530,15 @@ class FrameStream:
 
         log_now = t0
         deserialize = src.deserialize
+        handler_of = {key: handlers[role] for key, role in role_of.items()}
+        stop_ns = None if hi is None else hi + LOOKAHEAD_NS
         for conn, log_ns, raw in src.messages(wanted):
             if log_ns > log_now:
                 log_now = log_ns
-            if hi is not None and log_ns >= hi + LOOKAHEAD_NS:
+            if stop_ns is not None and log_ns >= stop_ns:
                 break
             try:
-                handlers[role_of[id(conn)]](deserialize(raw, conn), log_ns)
+                handler_of[id(conn)](deserialize(raw, conn), log_ns)
             except Exception as err:  # a damaged message is skipped, the replay goes on
                 self.stats.undecodable[conn.topic] = self.stats.undecodable.get(conn.topic, 0) + 1
                 if conn.topic not in warned:

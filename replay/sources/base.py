@@ -173,9 +173,10 @@ class Source:
 
     def deserialize(self, rawdata: bytes, conn: Conn) -> Any:
         """The message object (rosbags' typestore; ROS 1 or CDR as the connection says)."""
+        store = self.store
         if conn.ros1:
-            return self.store.deserialize_ros1(rawdata, conn.msgtype)
-        return self.store.deserialize_cdr(rawdata, conn.msgtype)
+            return store.deserialize_ros1(rawdata, conn.msgtype)
+        return store.deserialize_cdr(rawdata, conn.msgtype)
 
     # -- typestore
     def build_typestore(self, default: Stores | None) -> None:
