@@ -389,6 +389,9 @@ class FrameStream:
         result = find_roles(src.readable(), self.cfg.topics, path=self.path)
         if "scan" in result.errors:
             raise result.errors["scan"]
+        for role, err in result.errors.items():
+            if getattr(self.cfg.topics, role):  # an explicit override that does not fit
+                raise err
         roles = result.roles
         if roles.scan is None:
             raise RoleError("no scan topic (no sensor_msgs/LaserScan in the recording)",

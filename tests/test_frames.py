@@ -117,6 +117,11 @@ def test_roles_prefer_tiago_names_and_overrides_win(root: Path) -> None:
         _frames(path, FramesConfig(topics=TopicsConfig(scan="/rear/scan")))
     with pytest.raises(RoleError, match="has type"):
         _frames(path, FramesConfig(topics=TopicsConfig(scan="/usb_cam/camera_info")))
+    with pytest.raises(RoleError, match="image topic /camera/missing"):
+        _frames(path, FramesConfig(topics=TopicsConfig(image="/camera/missing")))
+    meta, _, _ = _frames(path, FramesConfig(topics=TopicsConfig(truth_target="/ground_truth/target",
+                                                                odom="mobile_base_controller/odom")))
+    assert meta.roles.odom == "/mobile_base_controller/odom"
 
 
 def test_ambiguous_scan_topics_name_every_candidate(root: Path) -> None:
