@@ -35,6 +35,16 @@ def test_every_real_recording_reads_and_has_info(real_dir: Path) -> None:
         assert json.loads(result.stdout)["path"] == str(path)
 
 
+def test_storage_files_open_bare(real_dir: Path) -> None:
+    """Each .db3 and .mcap inside the ROS 2 folders also reads on its own."""
+    files = sorted(p for p in (real_dir / "rosbag2").glob("*/*") if p.suffix in {".db3", ".mcap"})
+    assert files
+    for path in files:
+        with source_for(path) as src:
+            assert src.format in {"db3", "mcap-ros2"}
+            assert sum(1 for _ in src.messages()) == sum(c.count for c in src.readable()), path
+
+
 def test_leg_tracker_demo_gives_1265_scans_of_512_beams(real_dir: Path) -> None:
     path = real_dir / "leg_tracker" / "demo_stationary_simple_environment.bag"
     with open_frames(path, FramesConfig()) as stream:
