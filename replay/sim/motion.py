@@ -89,10 +89,6 @@ class Walk:
     def s_at(self, t_s: FloatArray | float) -> FloatArray:
         return np.interp(np.asarray(t_s, dtype=np.float64), self.knots_t, self.knots_s)
 
-    def speed_at(self, t_s: float) -> float:
-        dt = 1e-3
-        return float(self.s_at(t_s + dt) - self.s_at(t_s)) / dt
-
     def visible(self, t_s: float) -> bool:
         return t_s <= self.hide_after_s
 

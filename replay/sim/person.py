@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle
 from replay.sim.scenario import Clothing, Person
 from replay.sim.world import GROUP_COVERED, SimWorld, quiet
@@ -119,10 +117,3 @@ class SimPerson:
             if body is not None:
                 self.p.resetBasePositionAndOrientation(body, HIDDEN_XYZ, (0, 0, 0, 1),
                                                        physicsClientId=self.cid)
-
-    def link_aabbs(self) -> np.ndarray:
-        """(L, 2, 3) world AABBs of every link (for tests and checks)."""
-        n = self.p.getNumJoints(self.body, physicsClientId=self.cid)
-        return np.array([self.p.getAABB(self.body, i, physicsClientId=self.cid)
-                         for i in range(-1, n)])
-

@@ -37,7 +37,8 @@ class LaserModel:
 
     @staticmethod
     def of(cfg: Laser, rig: Rig) -> LaserModel:
-        angles = cfg_angles(cfg)
+        half = math.radians(cfg.fov_deg) / 2
+        angles = np.linspace(-half, half, cfg.beams)
         local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
         return LaserModel(cfg, rig.laser_in_base.translation.copy(),
                           local @ rig.laser_in_base.rotation.T)
@@ -69,11 +70,6 @@ class LaserModel:
         bad = drop | ~np.isfinite(r) | (out < self.cfg.range_min_m) | (out > self.cfg.range_max_m)
         out[bad] = np.inf
         return out
-
-
-def cfg_angles(cfg: Laser) -> FloatArray:
-    half = math.radians(cfg.fov_deg) / 2
-    return np.linspace(-half, half, cfg.beams)
 
 
 class CameraSensor:
