@@ -400,6 +400,7 @@ def plot_trials(study: Any, path: Path, objective: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import optuna
+    from matplotlib.ticker import MaxNLocator
 
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     nums = [t.number for t in done]
@@ -410,6 +411,7 @@ def plot_trials(study: Any, path: Path, objective: str) -> Path:
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     ax.plot(nums, vals, "o", color="tab:blue", label=f"{objective} per trial")
     ax.step(nums, best, where="post", color="tab:red", label="best so far")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial")
     ax.set_ylabel(objective)
     ax.grid(alpha=0.3)
