@@ -422,7 +422,8 @@ class FrameStream:
         if not conns:
             return out
         stop = self.source.start_ns + STATIC_WINDOW_NS
-        for conn, log_ns, raw in self.source.messages(conns):
+        messages = self.source.messages(conns)
+        for conn, log_ns, raw in messages:
             role = role_of[id(conn)]
             if len(out[role]) < want[role]:
                 try:
@@ -431,6 +432,9 @@ class FrameStream:
                     want[role] -= 1
             if log_ns > stop or all(len(out[r]) >= n for r, n in want.items()):
                 break
+        close = getattr(messages, "close", None)
+        if close is not None:  # release the reader before the frame pass starts its own
+            close()
         return out
 
     def _rig(self) -> Rig:

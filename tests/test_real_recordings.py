@@ -73,6 +73,19 @@ def test_three_rosbag_js_copies_are_identical(real_dir: Path) -> None:
     assert payloads[0] == payloads[1] == payloads[2]
 
 
+@pytest.mark.parametrize("name", ["example.bag", "example-unsorted-chunks.bag"])
+def test_ros1_reading_matches_rosbags_own_reader(real_dir: Path, name: str) -> None:
+    """The compact index yields exactly what rosbags' Reader yields, in the same order."""
+    from rosbags.rosbag1 import Reader
+
+    path = real_dir / "rosbag_js" / name
+    with Reader(path) as reader:
+        theirs = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    with source_for(path) as src:
+        ours = [(c.topic, t, bytes(raw)) for c, t, raw in src.messages()]
+    assert ours == theirs
+
+
 def test_service_event_channels_are_skipped_once_each(real_dir: Path,
                                                       caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.WARNING, logger="replay")

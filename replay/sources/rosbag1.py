@@ -1,19 +1,25 @@
 """ROS 1 ``.bag`` files (chunks uncompressed, bz2 or lz4) through rosbags' rosbag1 reader.
 
-A bag whose index is missing or damaged (a recording that stopped early, a truncated copy) is
-re-indexed in memory by walking its chunks with rosbags' own record parser, so the messages
-before the damage are still read.
+Two additions to rosbags' reader, both built on its own record parser:
+
+- A bag whose index is missing or damaged (a recording that stopped early, a truncated copy) is
+  re-indexed in memory by walking its chunks, so the messages before the damage are still read.
+- The per-message index (rosbags keeps one tuple of ~150 bytes per message) is held as int64
+  rows (24 bytes per message) and merged lazily, so a long bag costs little memory (DESIGN 13).
 """
 
 from __future__ import annotations
 
+import heapq
 import os
+from array import array
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from io import BytesIO
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1.reader import (
@@ -23,6 +29,7 @@ from rosbags.rosbag1.reader import (
     ReaderError,
     RecordType,
     decompressors,
+    read_bytes,
     read_uint32,
 )
 from rosbags.typesys import Stores
@@ -34,8 +41,12 @@ class RecoveringReader1(Reader1):
     """rosbags' Reader that rebuilds the index by a linear scan when the bag's index is unusable."""
 
     recovered: str | None = None
+    #: connection id -> (N, 3) int64 rows (time, chunk_pos, offset) sorted like rosbags' index
+    compact: dict[int, np.ndarray]
 
     def open(self) -> None:
+        self._rows: dict[int, array[int]] = {}
+        self.compact = {}
         try:
             super().open()
         except ReaderError as err:
@@ -44,6 +55,68 @@ class RecoveringReader1(Reader1):
                 raise
             self.recovered = text
             self._scan()
+        for cid, entries in self.indexes.items():  # the recovery scan fills rosbags' form
+            rows = self._rows.setdefault(cid, array("q"))
+            for e in entries:
+                rows.extend((e.time, e.chunk_pos, e.offset))
+        self.indexes = {}
+        for c in self.connections:
+            a = np.frombuffer(self._rows.pop(c.id, array("q")), dtype=np.int64).reshape(-1, 3)
+            self.compact[c.id] = a[np.lexsort((a[:, 2], a[:, 1], a[:, 0]))]
+        self.connections = [Connection(*c[0:5], len(self.compact[c.id]), *c[6:])
+                            for c in self.connections]
+
+    def read_index_data(self, pos: int, indexes: dict[int, list[IndexData]]) -> None:
+        """rosbags' parser for one index record, stored as int64 rows instead of tuples."""
+        one: dict[int, list[IndexData]] = defaultdict(list)
+        super().read_index_data(pos, one)
+        for cid, entries in one.items():
+            rows = self._rows.setdefault(cid, array("q"))
+            for e in entries:
+                rows.extend((e.time, e.chunk_pos, e.offset))
+
+    def close(self) -> None:
+        super().close()
+        self.compact = {}
+
+    def messages(
+        self, connections: Any = (), start: int | None = None, stop: int | None = None,
+    ) -> Generator[tuple[Connection, int, bytes], None, None]:
+        """rosbags' message loop over the compact index: the same order, records and errors."""
+        self._check_open()
+        assert self.bio is not None
+        conns = list(connections) or self.connections
+        connmap = {x.id: x for x in self.connections}
+
+        def rows(cid: int) -> Iterator[tuple[int, int, int, int]]:
+            a = self.compact[cid]
+            for i in range(0, len(a), 4096):
+                for t, p, o in a[i:i + 4096].tolist():
+                    yield t, p, o, cid
+
+        for time, chunk_pos, offset, _ in heapq.merge(*(rows(c.id) for c in conns)):
+            if start is not None and time < start:
+                continue
+            if stop is not None and time >= stop:
+                return
+            if self.current_chunk[0] != chunk_pos:
+                self.current_chunk[1].close()
+                info = self.chunks[chunk_pos]
+                self.bio.seek(info.datapos)
+                raw = info.decompressor(read_bytes(self.bio, info.datasize))
+                self.current_chunk = (chunk_pos, BytesIO(raw))
+            chunk = self.current_chunk[1]
+            chunk.seek(offset)
+            while True:
+                header = Header.read(chunk)
+                have = header.get_uint8("op")
+                if have != RecordType.CONNECTION:
+                    break
+                chunk.seek(read_uint32(chunk), os.SEEK_CUR)
+            if have != RecordType.MSGDATA:
+                raise ReaderError("Expected to find message data.")
+            data = read_bytes(chunk, read_uint32(chunk))
+            yield connmap[header.get_uint32("conn")], time, data
 
     def _scan(self) -> None:
         self.bio = bio = self.path.open("rb")
@@ -133,11 +206,11 @@ class Ros1Source(Source):
                  "msg")
             for i, c in enumerate(reader.connections)
         ]
-        firsts = [idx[0].time for idx in reader.indexes.values() if idx]
-        lasts = [idx[-1].time for idx in reader.indexes.values() if idx]
+        firsts = [int(a[0, 0]) for a in reader.compact.values() if len(a)]
+        lasts = [int(a[-1, 0]) for a in reader.compact.values() if len(a)]
         self.start_ns, self.end_ns = (min(firsts), max(lasts)) if firsts else (0, 0)
         if reader.recovered:
-            count = sum(len(v) for v in reader.indexes.values())
+            count = sum(len(a) for a in reader.compact.values())
             self.truncated = (f"truncated after {(self.end_ns - self.start_ns) / NS:.1f} s "
                               f"({count} messages); read what was there")
             log.warning("%s: %s (%s)", self.path, self.truncated, reader.recovered)
