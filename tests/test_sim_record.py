@@ -138,3 +138,16 @@ def test_closed_loop_follow_drives_from_the_tracker(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=r"robot\.follow: 'nobody'"):
         simulate(dataclasses.replace(sc, name="nobody", robot=dataclasses.replace(
             sc.robot, follow="nobody")), tmp_path, duration_s=0.2)
+
+
+def test_log_time_is_the_stamp_plus_the_configured_delay(tmp_path: Path) -> None:
+    sc = dataclasses.replace(builtin_scenario("paper"), name="delayed", log_delay_ms=7.0,
+                             camera=dataclasses.replace(builtin_scenario("paper").camera,
+                                                        enabled=False))
+    path = simulate(sc, tmp_path, duration_s=0.2).path
+    with AnyReader([path]) as reader:
+        for conn, log_ns, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            header = msg.transforms[0].header if conn.topic.startswith("/tf") else msg.header
+            stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+            assert log_ns == stamp_ns + 7_000_000, conn.topic

@@ -12,14 +12,26 @@ from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
     Progress,
+    ProgressColumn,
+    Task,
     TaskID,
     TextColumn,
     TimeElapsedColumn,
 )
+from rich.text import Text
 
 from replay.cli.common import handle_errors
 from replay.errors import ScenarioError
 from replay.sim.scenario import OutputFormat, Scenario, load_scenario
+
+
+class RealTimeColumn(ProgressColumn):
+    """Simulated seconds per wall second of a recording's task."""
+
+    def render(self, task: Task) -> Text:
+        speed = task.finished_speed or task.speed
+        show = speed is not None and task.fields.get("sim", False)
+        return Text(f"{speed:.2f}x real time" if show else "")
 
 
 def register(app: typer.Typer) -> None:
@@ -69,11 +81,12 @@ def register(app: typer.Typer) -> None:
         scenarios = [_override(sc, fmt, camera_hz, follow) for sc in scenarios]
         console = Console(stderr=True)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("sim s"), TimeElapsedColumn(), console=console) as bar:
+                      TextColumn("sim s"), RealTimeColumn(), TimeElapsedColumn(),
+                      console=console) as bar:
             total = bar.add_task(f"{len(scenarios)} recording(s)", total=len(scenarios))
             for sc in scenarios:
                 length = min(sc.duration_s, duration_s or sc.duration_s)
-                task = bar.add_task(sc.name, total=round(length))
+                task = bar.add_task(sc.name, total=round(length), sim=True)
 
                 def tick(t_s: float, _total: float, task: TaskID = task) -> None:
                     bar.update(task, completed=round(t_s))
