@@ -5,12 +5,11 @@ Two additions to rosbags' reader, both built on its own record parser:
 - A bag whose index is missing or damaged (a recording that stopped early, a truncated copy) is
   re-indexed in memory by walking its chunks, so the messages before the damage are still read.
 - The per-message index (rosbags keeps one tuple of ~150 bytes per message) is held as int64
-  rows (24 bytes per message) and merged lazily, so a long bag costs little memory (DESIGN 13).
+  rows (24 bytes per message) merged with numpy, so a long bag costs little memory (DESIGN 13).
 """
 
 from __future__ import annotations
 
-import heapq
 import os
 from array import array
 from collections import defaultdict
@@ -88,35 +87,34 @@ class RecoveringReader1(Reader1):
         conns = list(connections) or self.connections
         connmap = {x.id: x for x in self.connections}
 
-        def rows(cid: int) -> Iterator[tuple[int, int, int, int]]:
-            a = self.compact[cid]
-            for i in range(0, len(a), 4096):
-                for t, p, o in a[i:i + 4096].tolist():
-                    yield t, p, o, cid
-
-        for time, chunk_pos, offset, _ in heapq.merge(*(rows(c.id) for c in conns)):
-            if start is not None and time < start:
-                continue
-            if stop is not None and time >= stop:
-                return
-            if self.current_chunk[0] != chunk_pos:
-                self.current_chunk[1].close()
-                info = self.chunks[chunk_pos]
-                self.bio.seek(info.datapos)
-                raw = info.decompressor(read_bytes(self.bio, info.datasize))
-                self.current_chunk = (chunk_pos, BytesIO(raw))
-            chunk = self.current_chunk[1]
-            chunk.seek(offset)
-            while True:
-                header = Header.read(chunk)
-                have = header.get_uint8("op")
-                if have != RecordType.CONNECTION:
-                    break
-                chunk.seek(read_uint32(chunk), os.SEEK_CUR)
-            if have != RecordType.MSGDATA:
-                raise ReaderError("Expected to find message data.")
-            data = read_bytes(chunk, read_uint32(chunk))
-            yield connmap[header.get_uint32("conn")], time, data
+        parts = [self.compact[c.id] for c in conns]
+        merged = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+        if len(parts) > 1:
+            merged = merged[np.lexsort((merged[:, 2], merged[:, 1], merged[:, 0]))]
+        for i in range(0, len(merged), 4096):
+            for time, chunk_pos, offset in merged[i:i + 4096].tolist():
+                if start is not None and time < start:
+                    continue
+                if stop is not None and time >= stop:
+                    return
+                if self.current_chunk[0] != chunk_pos:
+                    self.current_chunk[1].close()
+                    info = self.chunks[chunk_pos]
+                    self.bio.seek(info.datapos)
+                    raw = info.decompressor(read_bytes(self.bio, info.datasize))
+                    self.current_chunk = (chunk_pos, BytesIO(raw))
+                chunk = self.current_chunk[1]
+                chunk.seek(offset)
+                while True:
+                    header = Header.read(chunk)
+                    have = header.get_uint8("op")
+                    if have != RecordType.CONNECTION:
+                        break
+                    chunk.seek(read_uint32(chunk), os.SEEK_CUR)
+                if have != RecordType.MSGDATA:
+                    raise ReaderError("Expected to find message data.")
+                data = read_bytes(chunk, read_uint32(chunk))
+                yield connmap[header.get_uint32("conn")], time, data
 
     def _scan(self) -> None:
         self.bio = bio = self.path.open("rb")
