@@ -158,7 +158,8 @@ class Simulation:
         self.duration_s = min(sc.duration_s, duration_s) if duration_s else sc.duration_s
         self.rig = load_profile(sc.rig)
         self.plan = plan(sc, self.duration_s)
-        self.world = SimWorld(sc.world)
+        self.world = SimWorld(sc.world, routes=[xy for p in (sc.target, *sc.people)
+                                                for xy in p.route])
         cycle = WalkCycle.load()
         self.target = SimPerson(self.world, sc.target, cycle)
         self.others = [SimPerson(self.world, p, cycle) for p in sc.people]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from replay.sim.scenario import (
@@ -95,9 +95,10 @@ def import_pybullet() -> Any:
 Rect = tuple[XY, XY]
 
 
-def _extent(world: World, margin_m: float) -> Rect:
-    """The floor rectangle for a world without preset: its walls and furniture plus a margin."""
-    pts = [w.start for w in world.walls] + [w.end for w in world.walls]
+def _extent(world: World, margin_m: float, extra: Sequence[XY] = ()) -> Rect:
+    """The floor rectangle for a world without preset: its walls, furniture and ``extra``
+    points (the routes) plus a margin."""
+    pts = [w.start for w in world.walls] + [w.end for w in world.walls] + list(extra)
     pts += [d.xy for d in world.doors] + [f.xy for f in world.furniture] + [(0.0, 0.0)]
     xs, ys = [q[0] for q in pts], [q[1] for q in pts]
     return (min(xs) - margin_m, min(ys) - margin_m), (max(xs) + margin_m, max(ys) + margin_m)
@@ -145,7 +146,7 @@ def fig1e_world(
 class SimWorld:
     """A pybullet DIRECT client holding the static scene."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, *, routes: Sequence[XY] = ()) -> None:
         self.p = import_pybullet()
         with quiet():
             self.cid = self.p.connect(self.p.DIRECT)
@@ -160,7 +161,7 @@ class SimWorld:
             self.door(door)
         for item in (*furniture, *world.furniture):
             self.furniture(item)
-        for lo, hi in rooms or (_extent(world, margin_m=3.0),):
+        for lo, hi in rooms or (_extent(world, margin_m=3.0, extra=routes),):
             self.floor_and_ceiling(lo, hi, world.floor_rgba, ceiling=bool(rooms))
 
     def close(self) -> None:
