@@ -126,6 +126,17 @@ def test_walk_with_stops() -> None:
     assert walk.hide_after_s == pytest.approx(1.0 + 10.0 / 0.5 + 3.0)
 
 
+def test_a_stopping_walker_closes_the_step() -> None:
+    walk = Walk.of(Person(route=((0.0, 0.0), (10.0, 0.0)), speed_mps=0.5,
+                          stops=(Stop(at_m=2.1, duration_s=3.0),)))
+    together = (0.25, 0.75)  # stride 1 m: the stop at 2.1 m is 0.15 cycles short of 2.25
+    assert walk.phase_at(2.1 / 0.5, 1.0, together) == pytest.approx(2.1)
+    assert walk.phase_at(4.2 + 0.15, 1.0, together) == pytest.approx(2.175)  # half-way
+    assert walk.phase_at(4.2 + 2.0, 1.0, together) == pytest.approx(2.25)  # standing
+    assert walk.phase_at(7.2 + 1.0, 1.0, together) == pytest.approx(2.1 + 0.5 + 0.15)
+    assert walk.phase_at(100.0, 1.0, together) == pytest.approx(10.25)  # standing at the end
+
+
 def test_follower_keeps_its_distance_within_limits() -> None:
     robot = Robot(start_gap_m=1.5)
     walk = Walk.of(Person(route=FIG1E_ROUTE, speed_mps=0.9))

@@ -85,15 +85,15 @@ def test_laser_matches_analytic_wall_and_cylinder() -> None:
     assert np.all(np.isinf(ranges[backwards]))
 
 
-def _person_scan(clothing: Clothing, s_values: list[float]) -> list[int]:
+def _person_scan(clothing: Clothing, phases: list[float]) -> list[int]:
     world = SimWorld(World(preset="none"))
     try:
         person = SimPerson(world, Person(route=((0, 0), (1, 0)), clothing=clothing),
                            WalkCycle.load())
         laser = LaserModel.of(QUIET, RIG)
         counts = []
-        for s in s_values:
-            person.place(2.0, 0.0, 0.0, s)
+        for phase in phases:
+            person.place(2.0, 0.0, 0.0, phase)
             xy = scan_xy(laser.true_ranges(world, base_in_odom(0.0, 0.0, 0.0)), laser)
             near = xy[np.linalg.norm(xy - (2.0 - RIG.laser_in_base.translation[0], 0.0),
                                      axis=1) < 0.7]
@@ -104,10 +104,9 @@ def _person_scan(clothing: Clothing, s_values: list[float]) -> list[int]:
 
 
 def test_skirt_shows_one_curve_where_trousers_show_two() -> None:
-    stride = WalkCycle.load().stride_m * 0.27 / 0.25
-    s_values = [stride * k / 8 for k in range(8)]
-    trousers = _person_scan(Clothing.TROUSERS, s_values)
-    skirt = _person_scan(Clothing.SKIRT, s_values)
+    phases = [k / 8 for k in range(8)]
+    trousers = _person_scan(Clothing.TROUSERS, phases)
+    skirt = _person_scan(Clothing.SKIRT, phases)
     assert skirt == [1] * 8
     # seen from straight behind, one leg hides the other around mid-stance; apart, two curves
     assert sum(c == 2 for c in trousers) >= 3, trousers

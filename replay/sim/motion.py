@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,24 +68,46 @@ class Walk:
     knots_t: FloatArray  # times of the piecewise-linear s(t)
     knots_s: FloatArray
     hide_after_s: float  # time after which the person has left the scene (inf: never)
+    speed_mps: float = 1.0
+    stands: tuple[tuple[float, float, float], ...] = ()  # (from_s, to_s, at_m) after walking
 
     @staticmethod
     def of(person: Person, route: Polyline | None = None) -> Walk:
         path = route if route is not None else Polyline.of(person.route)
         length = path.length_m
         t, s = [0.0, person.start_s], [0.0, 0.0]
+        stands = []
         for stop in sorted(person.stops, key=lambda st: st.at_m):
             at = min(stop.at_m, length)
             if at < s[-1]:
                 continue
             t.append(t[-1] + (at - s[-1]) / person.speed_mps)
             s.append(at)
+            stands.append((t[-1], t[-1] + stop.duration_s, at))
             t.append(t[-1] + stop.duration_s)
             s.append(at)
         t.append(t[-1] + (length - s[-1]) / person.speed_mps)
         s.append(length)
+        stands.append((t[-1], math.inf, length))
         end = t[-1] if person.hide_at_end else math.inf
-        return Walk(path, np.asarray(t), np.asarray(s), end)
+        return Walk(path, np.asarray(t), np.asarray(s), end, person.speed_mps, tuple(stands))
+
+    def phase_at(self, t_s: float, stride_m: float, feet_together: Sequence[float]) -> float:
+        """The walk cycle's phase (cycles) at ``t_s``: one cycle per stride walked, and when
+        the person stops, a closing step at walking cadence to the next phase in
+        ``feet_together`` (fractions of a cycle), so that nobody stands mid-stride."""
+        extra = 0.0
+        for start, stop, at_m in self.stands:
+            if t_s <= start:
+                break
+            phi0 = at_m / stride_m + extra
+            delta = min((m - phi0) % 1.0 for m in feet_together) if feet_together else 0.0
+            closing_s = delta * stride_m / self.speed_mps
+            done = 1.0 if closing_s <= 0 else min((min(t_s, stop) - start) / closing_s, 1.0)
+            if t_s < stop:
+                return phi0 + delta * done
+            extra += delta * done
+        return float(self.s_at(t_s)) / stride_m + extra
 
     def s_at(self, t_s: FloatArray | float) -> FloatArray:
         return np.interp(np.asarray(t_s, dtype=np.float64), self.knots_t, self.knots_s)

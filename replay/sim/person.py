@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle
+from replay.sim.motion import Walk
 from replay.sim.scenario import Clothing, Person
 from replay.sim.world import GROUP_COVERED, SimWorld, quiet
 
@@ -88,15 +89,30 @@ class SimPerson:
             self.skirt = int(p.createMultiBody(1.0, col, vis, HIDDEN_XYZ,
                                                physicsClientId=self.cid))
         self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))
+        self.feet_together = self._feet_together()
 
-    def place(self, x: float, y: float, heading: float, s_m: float) -> tuple[float, float]:
-        """Pose the body with the pelvis over route point (x, y) after ``s_m`` metres walked.
+    def _feet_together(self) -> tuple[float, ...]:
+        """Phases (fractions of a cycle) where the ankles pass each other: where a person who
+        stops ends up standing."""
+        n = len(self.cycle.frames)
+        gaps = []
+        for k in range(n):
+            self.place(0.0, 0.0, 0.0, k / n)
+            right, left = (self.p.getLinkState(self.body, link, physicsClientId=self.cid)[0]
+                           for link in FEET)
+            gaps.append(abs(right[0] - left[0]))
+        self.hide()
+        return tuple(k / n for k in range(n)
+                     if gaps[k] <= gaps[k - 1] and gaps[k] < gaps[(k + 1) % n])
+
+    def place(self, x: float, y: float, heading: float, phase: float) -> tuple[float, float]:
+        """Pose the body with the pelvis over route point (x, y) at walk ``phase`` (cycles).
 
         Returns the ground point under the pelvis (the truth), which includes the mocap's
         lateral sway.
         """
         p = self.p
-        pose = self.cycle.pose(s_m / self.stride_m, self.body_scale)
+        pose = self.cycle.pose(phase, self.body_scale)
         for joint, values in pose.joints:
             p.resetJointStateMultiDof(self.body, joint, values, physicsClientId=self.cid)
         c, s = math.cos(heading), math.sin(heading)
@@ -111,6 +127,10 @@ class SimPerson:
             p.resetBasePositionAndOrientation(self.skirt, (gx, gy, 0.0), yaw_q,
                                               physicsClientId=self.cid)
         return gx, gy
+
+    def phase(self, walk: Walk, t_s: float) -> float:
+        """This body's walk phase at ``t_s`` (its own stride length and standing phases)."""
+        return walk.phase_at(t_s, self.stride_m, self.feet_together)
 
     def hide(self) -> None:
         for body in (self.body, self.skirt):
