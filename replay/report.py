@@ -247,6 +247,7 @@ def _plot_mu(report: Report, path: Path) -> None:
             err_hi.append((hi if hi is not None else agg["mu"]) - agg["mu"])
         ax.bar(xs, ys, width=width, label=t, yerr=[err_lo, err_hi], capsize=4)
     if report.paper_reference and c.group_by == "speed":
+        labelled = False
         for t in trackers:
             for j, g in enumerate(groups):
                 ref = [e for e in PAPER_TABLE1.values() if e["tracker"] == t
@@ -255,14 +256,15 @@ def _plot_mu(report: Report, path: Path) -> None:
                 if ref:
                     k = trackers.index(t)
                     ax.plot(j + (k - (len(trackers) - 1) / 2) * width, ref[0]["mu_printed"],
-                            "k_", markersize=18, mew=2)
+                            ls="none", marker="D", color="k", markersize=7,
+                            label=None if labelled else "paper Table 1")
+                    labelled = True
     ax.set_xticks(range(len(groups)), groups)
     ax.set_xlabel(c.group_by or "")
     ax.set_ylabel("mu (Eq. 5), 95% bootstrap interval")
     ax.set_ylim(0, 1.05)
     ax.legend()
-    ax.set_title("Accuracy score per tracker" + (" (black: paper)" if report.paper_reference
-                                                  else ""))
+    ax.set_title("Accuracy score per tracker and group")
     _save(fig, path)
     plt.close(fig)
 

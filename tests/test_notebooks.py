@@ -19,6 +19,7 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 pytest.importorskip("ipywidgets")
+pytest.importorskip("rerun_notebook")
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 
