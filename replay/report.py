@@ -281,7 +281,7 @@ def _plot_error_vs_distance(frames: Mapping[str, pd.DataFrame], path: Path) -> N
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    for t, f in frames.items():
+    for t, f in sorted(frames.items()):
         dist = np.hypot(f["truth_x_m"] - f["robot_x_m"], f["truth_y_m"] - f["robot_y_m"])
         err = f["error_m"].to_numpy(dtype=float)
         ok = np.isfinite(dist) & np.isfinite(err)
@@ -313,11 +313,11 @@ def _plot_fp_topview(frames: Mapping[str, pd.DataFrame], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 5))
-    first = next(iter(frames.values()), None)
+    first = next(iter(dict(sorted(frames.items())).values()), None)
     if first is not None:
         for _, f in first.groupby("recording", sort=True):
             ax.plot(f["truth_x_m"], f["truth_y_m"], color="0.8", lw=0.8)
-    for t, f in frames.items():
+    for t, f in sorted(frames.items()):
         fp = f[f["frame_class"] == "false_positive"]
         ax.scatter(fp["odom_x_m"], fp["odom_y_m"], s=6, label=f"{t} false positives ({len(fp)})")
     ax.set_aspect("equal", adjustable="datalim")
