@@ -9,7 +9,7 @@ Choices the paper leaves open, as fixed by DESIGN 5 and written down here:
 - ``min_rho``, ``chosen``, ``c_p`` and ``lrf_box`` describe the argmin point even when it is
   rejected (state ``searching``), so a viewer can show why; ``target_*`` is set only on acceptance.
 - A frame that fails tracking has state ``searching`` and no output; the search starts on the
-  next frame.
+  next frame. It skips objects outside LRF_img (every patch around them would be empty).
 - Without an image, or without a sample S (no image or an empty C_p at init), the camera terms are 0
   and ``camera_used`` is false. An undecodable image counts as no image.
 - A camera re-initialisation that OpenCV refuses keeps the previous camera tracker; ``reinit`` and
@@ -156,7 +156,7 @@ class Alg1Tracker:
             ev = self.evaluate(np.vstack([np.asarray([self._psi_prev]), cand]))
             cand_px, cand_rho = cand, ev.rho[1:]
         else:
-            cents = round_px(laser_to_px(object_centroids(frame.scan, cfg.init), cfg.lrf))
+            cents = self._search_centres(frame)
             if len(cents) == 0:
                 return TrackStep(frame.index, frame.stamp_ns, State.SEARCHING, c_tau=c_tau,
                                  camera_used=self._camera_used)
@@ -235,6 +235,17 @@ class Alg1Tracker:
         if box is not None:
             self._tau_hist = self._hs.hist(box)
         return box
+
+    def _search_centres(self, frame: Frame) -> IntArray:
+        """Centroid pixels of the scan's objects that LRF_img shows.
+
+        Objects so far outside the square that every patch around them is empty are skipped.
+        """
+        lrf = self._cfg.lrf
+        cents = round_px(laser_to_px(object_centroids(frame.scan, self._cfg.init), lrf))
+        margin = lrf.d // 2 + lrf.d // 4 + 1
+        seen = np.all((cents >= -margin) & (cents < lrf.n + margin), axis=1)
+        return cents[seen]
 
     def _reference(self) -> Features:
         assert self._ref is not None
