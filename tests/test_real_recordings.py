@@ -103,3 +103,14 @@ def test_no_messages_bag(real_dir: Path) -> None:
     result = runner.invoke(app, ["info", str(real_dir / "rosbag_js" / "no-messages.bag")])
     assert result.exit_code == 0
     assert "no scan topic" in result.stdout
+
+
+def test_truncated_recorded_definition_falls_back_to_the_distro(
+        real_dir: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """sqlite3_talker records `rcl_interfaces/msg/Log` as just "uint8 level"."""
+    caplog.set_level(logging.WARNING, logger="replay")
+    with source_for(real_dir / "rosbag2" / "sqlite3_talker") as src:
+        logs = [src.deserialize(raw, c) for c, _, raw in src.messages() if c.topic == "/rosout"]
+    assert len(logs) == 10
+    assert all(isinstance(m.msg, str) for m in logs)
+    assert sum("does not match its messages" in r.message for r in caplog.records) == 1

@@ -8,7 +8,7 @@ Decoding into numbers is a separate step (``replay.decode``).
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,13 +97,6 @@ def _describe(err: BaseException) -> str:
     return text if len(text) < 120 else text[:117] + "..."
 
 
-def wrap(path: Path, what: str) -> Callable[[BaseException], SourceError]:
-    """A converter from a library exception to a one-line SourceError about ``path``."""
-    def convert(err: BaseException) -> SourceError:
-        return SourceError(f"{what}: {_describe(err)}", path=path)
-    return convert
-
-
 class Source:
     """Base of every reader: connections, a typestore, raw messages, deserialisation.
 
@@ -121,6 +114,8 @@ class Source:
         self.end_ns = 0
         self.skipped: dict[str, str] = {}  # topic -> why it cannot be decoded
         self.store: Typestore = get_typestore(Stores.EMPTY)
+        self.fallback: Typestore | None = None  # the distro typestore, for broken definitions
+        self._stores: dict[str, Typestore] = {}  # msgtype -> the store that decodes it
         self.stats = ReadStats()
         self.truncated: str | None = None  # set by readers that know it at open time
 
@@ -172,11 +167,31 @@ class Source:
         raise NotImplementedError
 
     def deserialize(self, rawdata: bytes, conn: Conn) -> Any:
-        """The message object (rosbags' typestore; ROS 1 or CDR as the connection says)."""
-        store = self.store
-        if conn.ros1:
-            return store.deserialize_ros1(rawdata, conn.msgtype)
-        return store.deserialize_cdr(rawdata, conn.msgtype)
+        """The message object (rosbags' typestore; ROS 1 or CDR as the connection says).
+
+        When the recording's own definition does not fit its messages (some recorders wrote
+        truncated definitions) but the distro's typestore does, that one is used from then on,
+        with one warning.
+        """
+        store = self._stores.get(conn.msgtype, self.store)
+        try:
+            if conn.ros1:
+                return store.deserialize_ros1(rawdata, conn.msgtype)
+            return store.deserialize_cdr(rawdata, conn.msgtype)
+        except Exception:
+            other = self.fallback if store is self.store else self.store
+            if other is None or conn.msgtype not in other.types:
+                raise
+            if conn.ros1:
+                msg = other.deserialize_ros1(rawdata, conn.msgtype)
+            else:
+                msg = other.deserialize_cdr(rawdata, conn.msgtype)
+            if conn.msgtype not in self._stores:
+                log.warning("%s: the recorded definition of %s does not match its messages; "
+                            "using the %s typestore's", self.path, conn.msgtype,
+                            "ROS 1" if conn.ros1 else "ROS 2")
+            self._stores[conn.msgtype] = other
+            return msg
 
     # -- typestore
     def build_typestore(self, default: Stores | None) -> None:
@@ -187,12 +202,13 @@ class Source:
         """
         store = get_typestore(Stores.EMPTY)
         fallback = get_typestore(default) if default is not None else None
+        self.fallback = fallback
         parsed: dict[int, dict[str, Any]] = {}
         for conn in self.connections:
             try:
                 typs = _parse_definition(conn)
                 if typs is None:
-                    typs = _from_fallback(conn.msgtype, fallback, {})
+                    typs = _from_fallback(conn.msgtype, fallback)
                 parsed[conn.id] = typs
             except Exception as err:  # rosbags' parser raises many kinds on odd definitions
                 self._unusable(conn, err)
@@ -239,7 +255,7 @@ def _parse_definition(conn: Conn) -> dict[str, Any] | None:
     return dict(get_types_from_msg(text, conn.msgtype))
 
 
-def _from_fallback(msgtype: str, fallback: Typestore | None, _: object) -> dict[str, Any]:
+def _from_fallback(msgtype: str, fallback: Typestore | None) -> dict[str, Any]:
     """The type and everything it uses from the default typestore."""
     if fallback is None or msgtype not in fallback.fielddefs:
         if msgtype in {"tf2_msgs/msg/TFMessage", "tf/msg/tfMessage"}:
