@@ -130,11 +130,16 @@ def test_a_stopping_walker_closes_the_step() -> None:
     walk = Walk.of(Person(route=((0.0, 0.0), (10.0, 0.0)), speed_mps=0.5,
                           stops=(Stop(at_m=2.1, duration_s=3.0),)))
     together = (0.25, 0.75)  # stride 1 m: the stop at 2.1 m is 0.15 cycles short of 2.25
-    assert walk.phase_at(2.1 / 0.5, 1.0, together) == pytest.approx(2.1)
-    assert walk.phase_at(4.2 + 0.15, 1.0, together) == pytest.approx(2.175)  # half-way
-    assert walk.phase_at(4.2 + 2.0, 1.0, together) == pytest.approx(2.25)  # standing
-    assert walk.phase_at(7.2 + 1.0, 1.0, together) == pytest.approx(2.1 + 0.5 + 0.15)
-    assert walk.phase_at(100.0, 1.0, together) == pytest.approx(10.25)  # standing at the end
+
+    def gait(t_s: float) -> tuple[float, float]:
+        return walk.gait_at(t_s, 1.0, together)
+
+    assert gait(2.1 / 0.5) == pytest.approx((2.1, 0.0))
+    assert gait(4.2 + 0.15) == pytest.approx((2.175, 0.5))  # half-way through 0.3 s
+    assert gait(4.2 + 2.0) == pytest.approx((2.25, 1.0))  # standing, feet together
+    assert gait(7.2 + 0.15) == pytest.approx((2.1 + 0.075 + 0.15, 0.5))  # setting off
+    assert gait(7.2 + 1.0) == pytest.approx((2.1 + 0.5 + 0.15, 0.0))
+    assert gait(100.0) == pytest.approx((10.25, 1.0))  # standing at the end
 
 
 def test_follower_keeps_its_distance_within_limits() -> None:

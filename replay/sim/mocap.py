@@ -47,7 +47,7 @@ class Pose:
     joints: tuple[tuple[int, tuple[float, ...]], ...]
 
 
-def _slerp(q0: FloatArray, q1: FloatArray, a: float) -> FloatArray:
+def slerp(q0: FloatArray, q1: FloatArray, a: float) -> FloatArray:
     dot = float(np.dot(q0, q1))
     if dot < 0.0:
         q1, dot = -q1, -dot
@@ -89,12 +89,12 @@ class WalkCycle:
         k = int(f) % n
         a = f - int(f)
         r0, r1 = self.frames[k], self.frames[(k + 1) % n]
-        root = _slerp(r0[4:8], r1[4:8], a)
+        root = slerp(r0[4:8], r1[4:8], a)
         joints: list[tuple[int, tuple[float, ...]]] = []
         i = 8
         for joint, size in JOINTS:
             if size == 4:
-                joints.append((joint, _wxyz_to_xyzw(_slerp(r0[i:i + 4], r1[i:i + 4], a))))
+                joints.append((joint, _wxyz_to_xyzw(slerp(r0[i:i + 4], r1[i:i + 4], a))))
             else:
                 joints.append((joint, (float(r0[i] + a * (r1[i] - r0[i])),)))
             i += size

@@ -92,22 +92,30 @@ class Walk:
         end = t[-1] if person.hide_at_end else math.inf
         return Walk(path, np.asarray(t), np.asarray(s), end, person.speed_mps, tuple(stands))
 
-    def phase_at(self, t_s: float, stride_m: float, feet_together: Sequence[float]) -> float:
-        """The walk cycle's phase (cycles) at ``t_s``: one cycle per stride walked, and when
-        the person stops, a closing step at walking cadence to the next phase in
-        ``feet_together`` (fractions of a cycle), so that nobody stands mid-stride."""
-        extra = 0.0
+    def gait_at(self, t_s: float, stride_m: float,
+                feet_together: Sequence[float]) -> tuple[float, float]:
+        """(phase, stand) at ``t_s``.
+
+        ``phase`` is the walk cycle's phase in cycles: one cycle per stride walked; when the
+        person stops, a closing step at walking cadence carries it on to the next phase in
+        ``feet_together`` (fractions of a cycle, where the ankles pass each other), so nobody
+        stands mid-stride. ``stand`` in [0, 1] says how far the swing leg is set down beside the
+        standing one: it rises with the closing step and falls back over as long once walking
+        resumes.
+        """
+        extra, stand = 0.0, 0.0
         for start, stop, at_m in self.stands:
             if t_s <= start:
                 break
             phi0 = at_m / stride_m + extra
             delta = min((m - phi0) % 1.0 for m in feet_together) if feet_together else 0.0
-            closing_s = delta * stride_m / self.speed_mps
-            done = 1.0 if closing_s <= 0 else min((min(t_s, stop) - start) / closing_s, 1.0)
+            closing_s = max(delta * stride_m / self.speed_mps, 0.2)
+            done = min((min(t_s, stop) - start) / closing_s, 1.0)
             if t_s < stop:
-                return phi0 + delta * done
+                return phi0 + delta * done, done
             extra += delta * done
-        return float(self.s_at(t_s)) / stride_m + extra
+            stand = max(done - (t_s - stop) / closing_s, 0.0)
+        return float(self.s_at(t_s)) / stride_m + extra, stand
 
     def s_at(self, t_s: FloatArray | float) -> FloatArray:
         return np.interp(np.asarray(t_s, dtype=np.float64), self.knots_t, self.knots_s)

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 
-from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle
+import numpy as np
+
+from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle, slerp
 from replay.sim.motion import Walk
 from replay.sim.scenario import Clothing, Person
 from replay.sim.world import GROUP_COVERED, SimWorld, quiet
@@ -32,6 +34,26 @@ SKIRT_TOP_Z_M, SKIRT_HEM_Z_M = 0.92, 0.05
 SKIRT_TOP_R_M, SKIRT_HEM_R_M = (0.19, 0.16), (0.38, 0.28)
 SKIRT_SEGMENTS = 24
 HIDDEN_XYZ = (500.0, 500.0, -50.0)
+RIGHT_LEG, LEFT_LEG = (3, 4, 5), (9, 10, 11)  # hip, knee, ankle
+
+
+def _flexion(values: tuple[float, ...]) -> tuple[float, ...]:
+    """Only the bending about the lateral axis (z in the motion's frame) of a joint value: the
+    twist of a quaternion (x, y, z, w) about z; a knee angle stays. The stance leg's sideways
+    lean (its foot under the body's centre) is dropped, so two legs set this way stand apart."""
+    if len(values) == 4:
+        _, _, z, w = values
+        n = math.hypot(z, w) or 1.0
+        return (0.0, 0.0, z / n, w / n)
+    return values
+
+
+def _blend(a: tuple[float, ...], b: tuple[float, ...], k: float) -> tuple[float, ...]:
+    if len(a) == 4:
+        q0, q1 = np.asarray(a), np.asarray(b)
+        q = slerp(np.array([q0[3], *q0[:3]]), np.array([q1[3], *q1[:3]]), k)
+        return (float(q[1]), float(q[2]), float(q[3]), float(q[0]))
+    return tuple(float(u + k * (v - u)) for u, v in zip(a, b, strict=True))
 
 
 def _skirt_mesh(scale: float) -> tuple[list[list[float]], list[int]]:
@@ -89,31 +111,48 @@ class SimPerson:
             self.skirt = int(p.createMultiBody(1.0, col, vis, HIDDEN_XYZ,
                                                physicsClientId=self.cid))
         self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))
+        self._swing: dict[float, tuple[tuple[int, ...], tuple[int, ...]]] = {}
         self.feet_together = self._feet_together()
 
     def _feet_together(self) -> tuple[float, ...]:
         """Phases (fractions of a cycle) where the ankles pass each other: where a person who
         stops ends up standing."""
         n = len(self.cycle.frames)
-        gaps = []
+        gaps, right_up = [], []
         for k in range(n):
             self.place(0.0, 0.0, 0.0, k / n)
             right, left = (self.p.getLinkState(self.body, link, physicsClientId=self.cid)[0]
                            for link in FEET)
             gaps.append(abs(right[0] - left[0]))
+            right_up.append(right[2] > left[2])
         self.hide()
-        return tuple(k / n for k in range(n)
-                     if gaps[k] <= gaps[k - 1] and gaps[k] < gaps[(k + 1) % n])
+        phases = [k for k in range(n) if gaps[k] <= gaps[k - 1] and gaps[k] < gaps[(k + 1) % n]]
+        self._swing = {k / n: (RIGHT_LEG, LEFT_LEG) if right_up[k] else (LEFT_LEG, RIGHT_LEG)
+                       for k in phases}
+        return tuple(k / n for k in phases)
 
-    def place(self, x: float, y: float, heading: float, phase: float) -> tuple[float, float]:
+    def place(self, x: float, y: float, heading: float, phase: float,
+              stand: float = 0.0) -> tuple[float, float]:
         """Pose the body with the pelvis over route point (x, y) at walk ``phase`` (cycles).
+
+        ``stand`` > 0 blends both legs towards the standing leg's bend (without its sideways
+        lean), so a person who stopped stands on both feet.
 
         Returns the ground point under the pelvis (the truth), which includes the mocap's
         lateral sway.
         """
         p = self.p
         pose = self.cycle.pose(phase, self.body_scale)
-        for joint, values in pose.joints:
+        joints = dict(pose.joints)
+        if stand > 0.0:
+            frac = phase % 1.0
+            nearest = min(self.feet_together, key=lambda m: abs((frac - m + 0.5) % 1.0 - 0.5))
+            swing, stance = self._swing[nearest]
+            for a, b in zip(swing, stance, strict=True):
+                upright = _flexion(joints[b])
+                joints[a] = _blend(joints[a], upright, stand)
+                joints[b] = _blend(joints[b], upright, stand)
+        for joint, values in joints.items():
             p.resetJointStateMultiDof(self.body, joint, values, physicsClientId=self.cid)
         c, s = math.cos(heading), math.sin(heading)
         # the motion's lateral axis (z, Y-up) becomes -y after the +90 deg turn about x
@@ -128,9 +167,9 @@ class SimPerson:
                                               physicsClientId=self.cid)
         return gx, gy
 
-    def phase(self, walk: Walk, t_s: float) -> float:
-        """This body's walk phase at ``t_s`` (its own stride length and standing phases)."""
-        return walk.phase_at(t_s, self.stride_m, self.feet_together)
+    def gait(self, walk: Walk, t_s: float) -> tuple[float, float]:
+        """This body's (phase, stand) at ``t_s`` (its own stride and standing phases)."""
+        return walk.gait_at(t_s, self.stride_m, self.feet_together)
 
     def hide(self) -> None:
         for body in (self.body, self.skirt):

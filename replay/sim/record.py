@@ -185,14 +185,14 @@ class Simulation:
         if self._posed_at == t_s:
             return self._truth
         x, y, h = self.plan.target.pose(t_s)
-        gx, gy = self.target.place(x, y, h, self.target.phase(self.plan.target, t_s))
+        gx, gy = self.target.place(x, y, h, *self.target.gait(self.plan.target, t_s))
         others = []
         for walk, body in zip(self.plan.people, self.others, strict=True):
             if not walk.visible(t_s):
                 body.hide()
                 continue
             ox, oy, oh = walk.pose(t_s)
-            others.append((*body.place(ox, oy, oh, body.phase(walk, t_s)), oh))
+            others.append((*body.place(ox, oy, oh, *body.gait(walk, t_s)), oh))
         self._posed_at, self._truth = t_s, ((gx, gy, h), others)
         return self._truth
 
