@@ -337,6 +337,7 @@ class StreamStats:
     scans: int = 0
     frames: int = 0
     with_image: int = 0
+    with_pose: int = 0
     nonmonotonic_scans: int = 0  # scans whose stamp is older than an earlier scan's
     late_scans: int = 0  # ... and arrived too late to be sorted back into order
     undecodable: dict[str, int] = field(default_factory=dict)
@@ -517,11 +518,13 @@ class FrameStream:
             others = interp_others(tracks["truth_others"], p.stamp)
             if target is not None or others is not None:
                 truth = Truth(target, others if others is not None else np.zeros((0, 2)))
+            pose = interp_pose(pose_track, p.stamp)
             frame = Frame(index=index, stamp_ns=p.stamp, log_ns=p.log_ns, scan=p.scan, image=img,
-                          pose=interp_pose(pose_track, p.stamp), truth=truth)
+                          pose=pose, truth=truth)
             index += 1
             self.stats.frames += 1
             self.stats.with_image += img is not None
+            self.stats.with_pose += pose is not None
             return frame
 
         def flush(log_now: int, final: bool) -> Iterator[Frame]:

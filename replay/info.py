@@ -193,6 +193,9 @@ def _frame_pass(p: Path, cfg: FramesConfig, info: RecordingInfo) -> None:
     if stats.undecodable_images:
         info.problems.append(f"{stats.undecodable_images} paired images unusable (empty or "
                              "undecodable)")
+    if stats.frames and not stats.with_pose and (info.roles.get("odom") or info.roles.get("tf")):
+        info.problems.append("no frame has a pose (no odometry or tf odom->base_footprint near "
+                             "the scan stamps)")
     if info.roles.get("image") and stats.frames and not stats.with_image:
         info.problems.append(f"no scan has an image within {cfg.max_image_skew_ms:g} ms")
 
@@ -210,6 +213,7 @@ def _role_problems(result: RoleResult, info: RecordingInfo) -> None:
     if roles.odom is None and roles.tf is None:
         info.problems.append("no odometry (no nav_msgs/Odometry or tf): frames have no pose")
     elif roles.odom is None:
-        info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint")
+        info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint, "
+                             "where there is one")
     if roles.truth_target is None and roles.truth_others is None:
         info.problems.append("no truth (no /ground_truth topics): runs are scored by annotations")
