@@ -283,6 +283,12 @@ def remove_annotation(recording: Path, event_id: str, *, force: bool = False) ->
 # --------------------------------------------------------------------------- time helpers
 
 
+def is_absolute_time(text: str) -> bool:
+    """Whether ``text`` is an absolute time (``<int>ns`` or 16+ digits), needing no start."""
+    s = text.strip()
+    return s.endswith("ns") or (s.isdigit() and len(s) >= 16)
+
+
 def parse_time_ns(text: str, start_ns: int) -> int:
     """``"12.3"`` (seconds from the recording start) or ``"1700000012300000000ns"`` / a bare
     integer of at least 16 digits (absolute nanoseconds) -> absolute ns."""

@@ -137,6 +137,16 @@ def test_annotate_add_list_remove(runner: CliRunner, recording: Path) -> None:
     assert load_annotations(recording) == []
 
 
+def test_annotate_add_absolute_time_needs_no_readable_recording(runner: CliRunner,
+                                                                 tmp_path: Path) -> None:
+    rec = tmp_path / "opaque.mcap"
+    rec.write_bytes(b"not a bag, but annotations only need its bytes")
+    res = runner.invoke(app, ["annotate", "add", str(rec), "-t", "*", "--kind", "note",
+                              "--at", "1700000000500000000ns"])
+    assert res.exit_code == 0, res.output
+    assert load_annotations(rec)[0].t_ns == 1_700_000_000_500_000_000
+
+
 def test_annotate_corrupt_file_exits_2_untouched(runner: CliRunner, recording: Path) -> None:
     side = sidecar_path(recording)
     side.write_bytes(b"{ not json")

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from runs_synth import NS, T0_NS, make_table
 
 from replay.annotations import AnnotationEvent, Kind
@@ -196,3 +198,29 @@ def test_to_dict_is_json_safe() -> None:
     d = score_run(make_table(20, truth=False), CFG, annotations=[ev("ok", 0, 19)]).to_dict()
     json.dumps(d, allow_nan=False)
     assert d["continuous"]["precision_0_5m"] is None
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from(["ok", "lost", "fp", "none"]), min_size=1, max_size=60))
+def test_paper_values_are_consistent(kinds: list[str]) -> None:
+    """Any class sequence: 0 <= l <= L, fp matches ended_by, the end is where the rule says."""
+    lost = [i for i, k in enumerate(kinds) if k == "lost"]
+    fp = [i for i, k in enumerate(kinds) if k == "fp"]
+    df = make_table(len(kinds), lost=lost, fp=fp)
+    no_truth = [i for i, k in enumerate(kinds) if k == "none"]
+    df.loc[no_truth, ["truth_x_m", "truth_y_m"]] = np.nan
+    s = score_run(df, CFG)
+    if len(no_truth) == len(kinds):
+        assert not s.scored
+        return
+    p = s.paper
+    assert 0.0 <= p["l_m"] <= p["L_m"] + 1e-9
+    assert p["fp"] == int(p["ended_by"] == "false_positive")
+    end = (p["end_stamp_ns"] - T0_NS) * 10 // NS
+    if p["ended_by"] == "false_positive":
+        assert end == fp[0]
+    if p["ended_by"] == "end":
+        assert end == len(kinds) - 1
+        assert not fp
+    m = mu([p])["mu"]
+    assert m is None or 0.0 <= m <= 1.0

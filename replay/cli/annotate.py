@@ -21,6 +21,7 @@ from replay.annotations import (
     AnnotationEvent,
     Kind,
     add_annotations,
+    is_absolute_time,
     load_annotations,
     new_event,
     parse_time_ns,
@@ -82,13 +83,14 @@ def add(
     config: ConfigOpt = None,
 ) -> None:
     """Add one event (a moment, or a span with --until)."""
-    start_ns = recording_start_ns(path, config)
+    relative = not all(is_absolute_time(t) for t in (at, until) if t is not None)
+    start_ns = recording_start_ns(path, config) if relative else 0
     t_ns = parse_time_ns(at, start_ns)
     t_end = None if until is None else parse_time_ns(until, start_ns)
     ev = new_event(tracker, kind, t_ns, t_end, note=note, source="cli")
     add_annotations(path, [ev], force=force)
-    typer.echo(f"added {ev.id} ({ev.kind} for {ev.tracker} at {(t_ns - start_ns) / 1e9:.3f} s) "
-               f"to {sidecar_path(path)}")
+    when = f"{(t_ns - start_ns) / 1e9:.3f} s" if relative else f"{t_ns}ns"
+    typer.echo(f"added {ev.id} ({ev.kind} for {ev.tracker} at {when}) to {sidecar_path(path)}")
 
 
 @annotate_app.command("list")
