@@ -69,8 +69,13 @@ def _fingerprint(scenario: Any, duration_s: float | None) -> str:
     return hashlib.sha256(f"{scenario!r}|{duration_s!r}".encode()).hexdigest()
 
 
-def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None) -> dict[str, Any]:
-    """Simulate one scenario in this (fresh) process; returns its path or an error."""
+def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None,
+                 fingerprint: str) -> dict[str, Any]:
+    """Simulate one scenario in this (fresh) process; returns its path or an error.
+
+    ``fingerprint`` comes from the parent, so the marker matches the parent's view of the
+    scenario even if this process unpickles it into a newer version of the class.
+    """
     from replay.sim.record import output_path, simulate
 
     try:
@@ -78,7 +83,7 @@ def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None) -> dict
     except ReplayError as err:
         return {"error": str(err)}
     path = output_path(scenario, out_dir)
-    atomic_write_text(_marker(path), _fingerprint(scenario, duration_s))
+    atomic_write_text(_marker(path), fingerprint)
     return {"path": str(path)}
 
 
@@ -98,8 +103,9 @@ def simulate_suite(out_dir: Path, *, runs: int, duration_s: float | None, seed: 
     if on_start is not None:
         on_start(len(todo), len(scenarios) - len(todo), label="simulate")
     errors = []
-    for j, result in executor.map(simulate_one, [(scenarios[i], out_dir, duration_s)
-                                                 for i in todo]):
+    args = [(scenarios[i], out_dir, duration_s, _fingerprint(scenarios[i], duration_s))
+            for i in todo]
+    for j, result in executor.map(simulate_one, args):
         sc = scenarios[todo[j]]
         if isinstance(result, BaseException):
             error: str | None = f"{sc.name}: simulation failed: {type(result).__name__}: {result}"
@@ -110,6 +116,10 @@ def simulate_suite(out_dir: Path, *, runs: int, duration_s: float | None, seed: 
         if on_outcome is not None:
             on_outcome(SimOutcome(sc.name, None if error else paths[todo[j]], error=error))
     done = [p for sc, p in zip(scenarios, paths, strict=True) if _is_current(sc, p, duration_s)]
+    if len(done) < len(scenarios) and not errors:
+        errors.append(f"{len(scenarios) - len(done)} recording(s) do not match their scenario")
+    for e in errors:
+        log.warning("%s", e)
     return done, errors
 
 
