@@ -187,10 +187,12 @@ class Unit:
         return replay_config_from_dict(self.config_data)
 
 
-def unit_key(recording_sha256: str, tracker: str, cfg: ReplayConfig) -> str:
-    """The cache key of a unit: everything its outputs depend on."""
+def unit_key(recording_sha256: str, tracker: str, cfg: ReplayConfig, *,
+             annotations_sha256: str | None = None) -> str:
+    """The cache key of a unit: everything its outputs depend on (annotations score runs too)."""
     payload = {
         "recording_sha256": recording_sha256,
+        "annotations_sha256": annotations_sha256,
         "tracker": tracker,
         "tracker_config": to_dict(cfg.tracker(tracker)),
         "frames": to_dict(cfg.frames),
@@ -202,6 +204,16 @@ def unit_key(recording_sha256: str, tracker: str, cfg: ReplayConfig) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
+def annotations_hash(recording: Path) -> str | None:
+    """SHA-256 of the recording's annotation sidecar, None when it has none."""
+    from replay.annotations import sidecar_path
+
+    try:
+        return hashlib.sha256(sidecar_path(recording).read_bytes()).hexdigest()
+    except FileNotFoundError:
+        return None
+
+
 def make_units(recordings: Sequence[Recording], trackers: Sequence[str], cfg: ReplayConfig,
                units_dir: Path, *, extra: Mapping[str, Any] | None = None) -> list[Unit]:
     """The units of ``recordings`` x ``trackers`` under one config, in a stable order."""
@@ -210,8 +222,9 @@ def make_units(recordings: Sequence[Recording], trackers: Sequence[str], cfg: Re
         cfg.tracker(t)  # an unknown tracker is a ConfigError before anything runs
     units = []
     for rec in recordings:
+        ann = annotations_hash(rec.path)
         for t in trackers:
-            key = unit_key(rec.sha256, t, cfg)
+            key = unit_key(rec.sha256, t, cfg, annotations_sha256=ann)
             units.append(Unit(rec.path, rec.name, rec.sha256, t, data, key,
                               units_dir / key[:32], dict(extra or {})))
     return units

@@ -87,6 +87,7 @@ def test_unit_key_follows_tracker_config_scoring_and_recording() -> None:
     assert unit_key("abc", "mil", cfg) != key
     assert unit_key("abc", "alg1", apply_overrides(cfg, ["alg1.theta=30"])) != key
     assert unit_key("abc", "alg1", apply_overrides(cfg, ["scoring.fp_radius_m=0.5"])) != key
+    assert unit_key("abc", "alg1", cfg, annotations_sha256="f00") != key
     # another tracker's parameters do not touch this tracker's units
     assert unit_key("abc", "mil", apply_overrides(cfg, ["alg1.theta=30"])) == \
         unit_key("abc", "mil", cfg)
