@@ -403,11 +403,17 @@ class FrameStream:
         self.conns = {role: [c for c in src.readable() if c.topic == topic]
                       for role, topic in roles.as_dict().items() if topic}
         rig = self._rig()
+        self.source.keep_only([c for role in self._stream_roles() for c in self.conns[role]])
         self.meta = RecordingMeta(
             path=self.path, name=self.path.stem if self.path.is_file() else self.path.name,
             format=src.format, roles=roles, rig=rig, start_ns=src.start_ns, end_ns=src.end_ns,
             duration_s=src.duration_s, scan_count=sum(c.count for c in self.conns["scan"]),
         )
+
+    def _stream_roles(self) -> list[str]:
+        """The roles the frame pass reads (tf only for the pose when there is no odometry)."""
+        return [role for role in self.conns if role not in {"camera_info", "tf_static"}
+                and not (role == "tf" and "odom" in self.conns)]
 
     def _prefetch(self, limits: dict[str, int]) -> dict[str, list[Any]]:
         """The first decodable messages of some roles (for the rig), in one short read.
@@ -475,12 +481,7 @@ class FrameStream:
         t0 = src.start_ns
         lo = None if self.start_s is None else t0 + int(self.start_s * NS)
         hi = None if self.end_s is None else t0 + int(self.end_s * NS)
-        role_of: dict[int, str] = {}
-        for role, conns in self.conns.items():
-            if role in {"camera_info", "tf_static"} or (role == "tf" and "odom" in self.conns):
-                continue
-            for c in conns:
-                role_of[id(c)] = role
+        role_of = {id(c): role for role in self._stream_roles() for c in self.conns[role]}
         wanted = [c for conns in self.conns.values() for c in conns if id(c) in role_of]
         active = {role_of[id(c)] for c in wanted}
         tracks = {r: Track() for r in ("image", "odom", "tf", "truth_target", "truth_others")}

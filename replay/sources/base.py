@@ -149,6 +149,9 @@ class Source:
     def duration_s(self) -> float:
         return max(self.end_ns - self.start_ns, 0) / NS
 
+    def keep_only(self, conns: Collection[Conn]) -> None:
+        """A hint that only ``conns`` will be read from now on (readers may free indexes)."""
+
     def readable(self) -> list[Conn]:
         """Connections whose types have a definition."""
         return [c for c in self.connections if c.topic not in self.skipped]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from array import array
 from collections import defaultdict
-from collections.abc import Generator, Iterator
+from collections.abc import Collection, Generator, Iterator
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -213,6 +213,15 @@ class Ros1Source(Source):
                               f"({count} messages); read what was there")
             log.warning("%s: %s (%s)", self.path, self.truncated, reader.recovered)
         self.build_typestore(Stores.ROS1_NOETIC)
+
+    def keep_only(self, conns: Collection[Conn]) -> None:
+        """Free the message index of every other connection (it grows with the bag)."""
+        if self.reader is None:
+            return
+        keep = {c.native.id for c in conns}
+        for cid in self.reader.compact:
+            if cid not in keep:
+                self.reader.compact[cid] = np.zeros((0, 3), dtype=np.int64)
 
     def close(self) -> None:
         if self.reader is not None and self.reader.bio is not None:
