@@ -22,11 +22,13 @@ def _always(timeline: str) -> rr.VisibleTimeRange:
     )
 
 
-def default_blueprint(trackers: Sequence[str], *, live: bool = False) -> rrb.Blueprint:
-    """The default layout for a run of ``trackers``.
+def default_blueprint(trackers: Sequence[str], *, live: bool = False,
+                      lrf_n: int = 500) -> rrb.Blueprint:
+    """The default layout for a run of ``trackers`` over an ``lrf_n`` x ``lrf_n`` LRF_img.
 
-    A live viewer follows the newest frame; a file opens paused, so a ``#when=`` viewer URL
-    fragment or the user's scrubbing decides the time shown.
+    A live viewer follows the newest frame; a file opens paused at the start for scrubbing.
+    The LRF view is framed on LRF_img: search candidates around objects beyond the square
+    would otherwise zoom it out.
     """
     ts = list(trackers)
     lrf = rrb.Spatial2DView(
@@ -34,6 +36,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False) -> rrb.Blu
         origin="lrf",
         # LRF_p images are d x d images of their own: keep them out of the LRF_img space.
         contents=["+ $origin/**", *[f"- $origin/{t}/patch" for t in ts]],
+        visual_bounds=rrb.VisualBounds2D(x_range=(0.0, float(lrf_n)), y_range=(0.0, float(lrf_n))),
     )
     camera = rrb.Spatial2DView(name="C_img", origin="camera/image")
     rho = rrb.TimeSeriesView(
@@ -60,8 +63,6 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False) -> rrb.Blu
     world = rrb.Spatial3DView(
         name="world (odom)",
         origin="world",
-        eye_controls=rrb.EyeControls3D(position=(0.0, 0.0, 12.0), look_target=(0.0, 0.0, 0.0),
-                                       eye_up=(1.0, 0.0, 0.0)),
         overrides={
             p: rrb.VisibleTimeRanges([_always("ros_time"), _always("frame")]) for p in paths
         },

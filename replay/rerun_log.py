@@ -304,7 +304,8 @@ class RerunSink:
 
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
         self.rec = rec
-        blueprint = default_blueprint(self._trackers, live=self.spawn or self.serve_web)
+        blueprint = default_blueprint(self._trackers, live=self.spawn or self.serve_web,
+                                      lrf_n=self._lrf_cfg.n)
         try:
             rec.set_sinks(*self._outputs(), default_blueprint=blueprint)
         except BaseException:
