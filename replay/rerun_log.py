@@ -255,10 +255,12 @@ class RerunSink:
                  serve_web: bool = False, bind: str = "127.0.0.1", web_port: int | None = None,
                  level: LogLevel = LogLevel.FULL,
                  annotations: Sequence[AnnotationEvent] = ()) -> None:
-        self.rrd_path = Path(rrd_path) if rrd_path is not None else None
+        self.level = LogLevel(level)
+        # ``off`` logs nothing, so there is no file to report either.
+        self.rrd_path = (Path(rrd_path) if rrd_path is not None and self.level is not LogLevel.OFF
+                         else None)
         self.spawn, self.serve_web, self.bind = spawn, serve_web, bind
         self.web_port = web_port
-        self.level = LogLevel(level)
         self.annotations = sorted(annotations, key=lambda a: a.t_ns)
         self.rec: rr.RecordingStream | None = None
         self.web_url: str | None = None
