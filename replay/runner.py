@@ -105,7 +105,7 @@ def tracker_module(name: str) -> str:
     return type(trackers.create(name)).__module__
 
 
-def _check_trackers(trackers: Sequence[str], cfg: ReplayConfig) -> dict[str, str]:
+def _check_trackers(trackers: Sequence[str], cfg: ReplayConfig, isolate: bool) -> dict[str, str]:
     """Each distinct tracker name with its module; ConfigError for unknown names or configs."""
     names = list(dict.fromkeys(trackers))
     if not names:
@@ -113,6 +113,11 @@ def _check_trackers(trackers: Sequence[str], cfg: ReplayConfig) -> dict[str, str
     modules = {name: tracker_module(name) for name in names}
     for name in names:
         cfg.tracker(name)
+        if isolate and modules[name] == "__main__":
+            raise ConfigError(
+                f"tracker {name!r} is defined in a script or notebook, which its worker process "
+                "cannot import: move it into a module, or run with isolate=False"
+            )
     return modules
 
 
@@ -170,7 +175,7 @@ def run_replay(
         ReplayError: Bad input (recording, config, tracker name), also from a worker.
     """
     path = Path(path)
-    modules = _check_trackers(trackers, cfg)
+    modules = _check_trackers(trackers, cfg, isolate)
     names = list(modules)
     root = DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)
     annotations = load_annotations(path)

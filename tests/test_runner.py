@@ -298,3 +298,22 @@ def test_truncated_recording_gives_the_frames_read(tmp_path: Path, scripted: Any
     assert 0 < n < 30
     assert len(pd.read_parquet(res.tables["scripted"])) == n
     assert sum("truncated" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_a_tracker_defined_in_main_needs_isolate_false(rec: Path, tmp_path: Path) -> None:
+    from replay.errors import ConfigError
+
+    class InMain(Scripted):
+        pass
+
+    InMain.__module__ = "__main__"  # as if defined in a notebook cell
+    register("in-main")(InMain)
+    try:
+        cfg = config()
+        cfg = ReplayConfig(trackers=types.MappingProxyType({**cfg.trackers, "in-main": {}}))
+        with pytest.raises(ConfigError, match="script or notebook"):
+            run_replay(rec, ["in-main"], cfg, out_dir=tmp_path)
+        res = run_replay(rec, ["in-main"], cfg, out_dir=tmp_path, end_s=1.0, isolate=False)
+        assert res.summary["recording"]["frames"] > 0
+    finally:
+        base._REGISTRY.pop("in-main", None)
