@@ -15,6 +15,8 @@ tunes them by the paper's own score. Choices fixed here:
 * The study lives in ``DIR/study.db`` (SQLite), so a sweep resumes where it stopped: ``--trials N``
   is the total number of finished trials wanted, and only the missing ones run.
 * Units are cached by config (``replay.batch``), so a trial that repeats a config costs nothing.
+* Trial 0 is the base config (``--config``/``--set``, else the paper's values) when it lies in
+  the space, so the search starts from, and never ends below, what it was asked to improve.
 * Overfitting guard: ``--holdout F`` moves a seeded, deterministic share of the recordings out of
   the search; the best config (and, for reference, the defaults) is scored on them afterwards.
 * The objective is mu over all search units (or the mean of a named per-run metric, e.g.
@@ -326,6 +328,8 @@ def run_sweep(paths: Sequence[str | Path], space: str | Path, base: ReplayConfig
                                 sampler=optuna.samplers.TPESampler(seed=seed),
                                 load_if_exists=True)
     _check_study(study, params, objective)
+    if not study.trials:
+        _enqueue_base(study, params, base)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     for _ in range(max(0, trials - len(done))):
         trial = study.ask()
@@ -370,6 +374,21 @@ def run_sweep(paths: Sequence[str | Path], space: str | Path, base: ReplayConfig
         write_results(results_frame(outcomes_best, out), out / "holdout_results.parquet")
     return SweepResult(out, best_params, best_cfg, search_value, holdout_value, holdout_default,
                        len(study.trials), objective, best_path, plot_path, summary_path)
+
+
+def _enqueue_base(study: Any, params: Sequence[Param], base: ReplayConfig) -> None:
+    """Make the base config trial 0 when it lies in the space, so the best is never worse on
+    the search recordings than what the sweep started from."""
+    current = to_dict(base)
+    values = {p.key: _lookup(current, p.key) for p in params}
+    for p in params:
+        v = values[p.key]
+        if p.kind == "categorical":
+            if v not in p.choices:
+                return
+        elif not (p.low is not None and p.high is not None and p.low <= v <= p.high):
+            return
+    study.enqueue_trial(values)
 
 
 def _has_complete(study: Any) -> bool:

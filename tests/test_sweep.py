@@ -96,7 +96,10 @@ def test_three_trial_sweep_writes_best_config_plot_and_holdout(tmp_path: Path) -
     assert best.theta == result.best_params["alg1.theta"]
     assert best.lambda_6 == result.best_params["alg1.lambda_6"]
     assert (out / "trials.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (out / "study.db").is_file()
+    import optuna
+
+    study = optuna.load_study(study_name="replay-sweep", storage=f"sqlite:///{out / 'study.db'}")
+    assert study.trials[0].params == {"alg1.lambda_6": 1.0, "alg1.theta": 34.0}  # the defaults
 
     # resumable: asking for 3 trials again runs none
     again = run_sweep(corpus, space, ReplayConfig(), out_dir=out, trials=3, executor=ex,
