@@ -4,7 +4,7 @@ DESIGN 13: alg1 per frame, excluding the camera tracker (its update and re-initi
 cost at most 30% of one TrackerMIL update on the same frame. Prints the ratios measured in this
 run plus the absolute median times.
 
-    .venv/bin/python benchmarks/tracker.py [RECORDING] [--frames N]
+    .venv/bin/python benchmarks/tracker.py [RECORDING] [--frames N] [--hist-stride S]
 
 Without a recording it uses realistic synthetic frames (683-beam scans, 640x480 images, a person
 walking ahead of a following robot).
@@ -82,6 +82,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recording", nargs="?", type=Path)
     ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--hist-stride", type=int, default=Alg1Config().hist_stride_px,
+                    help="Alg1Config.hist_stride_px to measure")
     args = ap.parse_args()
     if args.recording is not None:
         frames, rig = recording_frames(args.recording, args.frames)
@@ -90,7 +92,7 @@ def main() -> None:
         frames, rig = synthetic_frames(args.frames)
         source = "synthetic (683 beams, 640x480)"
     # The variant that keeps tracking, so every step evaluates K candidates (DESIGN 5.2).
-    cfg = Alg1Config(n0_columns=N0Columns.COMMON)
+    cfg = Alg1Config(n0_columns=N0Columns.COMMON, hist_stride_px=args.hist_stride)
     lrf = cfg.lrf
     stages: dict[str, list[float]] = {k: [] for k in (
         "LRF_img", "features + rho over K+1", "histograms (H-S index + K+1 crops)",

@@ -144,7 +144,8 @@ class Alg1Config:
     person_height_m: float = 1.0
     ego_motion: bool = False
     #: H-S histograms count every hist_stride_px-th pixel of a crop in both directions (1 = all).
-    #: 2 keeps alg1 within DESIGN 13's budget; the correlations move by about 0.01.
+    #: For DESIGN 13's budget. On simulated frames stride 2 moves corr by 0.001 (median; 0.005
+    #: at p95) and flips 0.2% of n7 decisions; stride 3: 0.006 / 0.021 / 1.1%.
     hist_stride_px: int = 2
 
     def __post_init__(self) -> None:

@@ -19,6 +19,7 @@ from replay.trackers.camera import (
     c_p_boxes,
     camera_terms,
     corr,
+    corr_rows,
     hs_hist,
     mil_params,
 )
@@ -106,6 +107,20 @@ def test_histogram_index_image_equals_opencv_hist() -> None:
     assert float(h.min()) == 0.0
     assert float(h.max()) == 1.0
     assert corr(h, h) == pytest.approx(1.0)
+
+
+def test_correlation_is_opencvs_histcmp_correl() -> None:
+    rng = np.random.default_rng(1)
+    bgr = (rng.random((60, 80, 3)) * 255).astype(np.uint8)
+    hs = HsImage(bgr)
+    boxes = np.array([[0, 0, 40, 30], [10, 5, 50, 50], [30, 20, 50, 40]])
+    rows = hs.hists(boxes)
+    ref = hs.hist((5, 5, 30, 30))
+    expected = [cv2.compareHist(r.astype(np.float32), ref.astype(np.float32).reshape(-1),
+                                cv2.HISTCMP_CORREL) for r in rows]
+    np.testing.assert_allclose(corr_rows(rows, ref), expected, atol=1e-6)
+    # A constant histogram: OpenCV's convention is 1.
+    assert corr_rows(np.zeros((1, 960)), ref)[0] == 1.0
 
 
 def two_colour_image() -> np.ndarray:

@@ -19,7 +19,7 @@ from replay.types import ImageArray
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-Hist = npt.NDArray[np.float32]
+Hist = npt.NDArray[np.float64]
 
 #: 2D hue-saturation histogram: 30 hue bins over [0, 180), 32 saturation bins over [0, 256).
 HIST_BINS = (30, 32)
@@ -102,19 +102,24 @@ def crop(image: ImageArray, box: Box) -> ImageArray:
     return image[box.y : box.y + box.h, box.x : box.x + box.w]
 
 
-def _normalise(hist: npt.NDArray[Any]) -> Hist:
-    return np.asarray(cv2.normalize(hist, None, 0.0, 1.0, cv2.NORM_MINMAX), dtype=np.float32)
+def minmax_rows(counts: npt.NDArray[Any]) -> npt.NDArray[np.float64]:
+    """Min-max normalise each row of (M, bins) counts to [0, 1] (all zeros when constant)."""
+    c = np.asarray(counts, dtype=np.float64)
+    lo = c.min(axis=1, keepdims=True)
+    span = c.max(axis=1, keepdims=True) - lo
+    return np.divide(c - lo, span, out=np.zeros_like(c), where=span > 0)
 
 
 def hs_hist(bgr_crop: ImageArray) -> Hist:
     """The 30 x 32 hue-saturation histogram of a BGR crop, min-max normalised to [0, 1]."""
     hsv = cv2.cvtColor(bgr_crop, cv2.COLOR_BGR2HSV)
-    return _normalise(cv2.calcHist([hsv], [0, 1], None, list(HIST_BINS), list(HIST_RANGES)))
+    counts = cv2.calcHist([hsv], [0, 1], None, list(HIST_BINS), list(HIST_RANGES))
+    return minmax_rows(counts.reshape(1, -1)).reshape(HIST_BINS)
 
 
 def corr(a: Hist, b: Hist) -> float:
-    """Histogram correlation (OpenCV HISTCMP_CORREL)."""
-    return float(cv2.compareHist(a, b, cv2.HISTCMP_CORREL))
+    """Histogram correlation, HISTCMP_CORREL (computed as ``corr_rows`` does, for consistency)."""
+    return float(corr_rows(a.reshape(1, -1), b)[0])
 
 
 #: H-S bin of every (H, S) value: calcHist's uniform bins are floor(H * 30/180), floor(S * 32/256).
@@ -138,12 +143,37 @@ class HsImage:
 
     def hist(self, box: Box | tuple[int, int, int, int]) -> Hist:
         """The normalised H-S histogram of the crop ``box`` = (x, y, w, h), shaped (30, 32)."""
-        x, y, w, h = box.as_xywh() if isinstance(box, Box) else box
+        xywh = box.as_xywh() if isinstance(box, Box) else box
+        return self.hists(np.asarray([xywh], dtype=np.int64))[0].reshape(HIST_BINS)
+
+    def hists(self, xywh: IntArray) -> npt.NDArray[np.float64]:
+        """Normalised histograms of (M, 4) boxes as (M, 960) rows."""
+        counts = np.empty((len(xywh), HIST_BINS[0] * HIST_BINS[1]), dtype=np.float32)
+        for i, (x, y, w, h) in enumerate(xywh.tolist()):
+            counts[i] = self._counts(x, y, w, h).reshape(-1)
+        return minmax_rows(counts)
+
+    def _counts(self, x: int, y: int, w: int, h: int) -> npt.NDArray[np.float32]:
         s = self.stride
         # Sampled pixels s*i inside [x, x + w): i from ceil(x / s) to ceil((x + w) / s).
         roi = self.bins[-(-y // s) : -(-(y + h) // s), -(-x // s) : -(-(x + w) // s)]
-        hist = cv2.calcHist([roi], [0], None, [HIST_BINS[0] * HIST_BINS[1]], [0, 960])
-        return _normalise(hist.reshape(HIST_BINS))
+        return np.asarray(cv2.calcHist([roi], [0], None, [HIST_BINS[0] * HIST_BINS[1]],
+                                       [0, HIST_BINS[0] * HIST_BINS[1]]), dtype=np.float32)
+
+
+def corr_rows(rows: npt.NDArray[np.float64], ref: Hist) -> FloatArray:
+    """HISTCMP_CORREL of every row of (M, 960) against one histogram, as OpenCV computes it.
+
+    Pearson correlation over the bins in double precision; 1 when a histogram is constant
+    (OpenCV's convention for a zero denominator).
+    """
+    b = ref.reshape(-1).astype(np.float64)
+    a = rows - rows.mean(axis=1, keepdims=True)
+    b = b - b.mean()
+    # Row-wise sums (not BLAS): equal rows give bit-equal results, so rho(P, P) is exactly 0.
+    num = (a * b).sum(axis=1)
+    den = np.sqrt((a * a).sum(axis=1) * (b * b).sum())
+    return np.divide(num, den, out=np.ones_like(num), where=np.abs(den) > np.finfo(float).eps)
 
 
 def camera_terms(
@@ -154,19 +184,22 @@ def camera_terms(
 
     No image (or no sample S): both 0. A candidate whose C_p is empty while there is an image:
     both 1 (this rule wins over "no C_tau", so leaving the view is never a free pass). No C_tau:
-    n6 = 0. One histogram per candidate is unavoidable (OpenCV computes them one at a time).
+    n6 = 0. The histograms are one calcHist per candidate (OpenCV takes one crop at a time); the
+    normalisation and the correlations are vectorised.
     """
     k = len(boxes.valid)
     out = np.zeros((k, 2), dtype=np.float64)
     if hs is None or s_hist is None:
         return out
     out[~boxes.valid] = 1.0
-    s_tau = corr(s_hist, tau_hist) if tau_hist is not None else 0.0
-    for i in np.flatnonzero(boxes.valid):
-        hist = hs.hist(tuple(int(v) for v in boxes.xywh[i]))  # type: ignore[arg-type]
-        if tau_hist is not None:
-            out[i, 0] = abs(s_tau - corr(hist, tau_hist))
-        out[i, 1] = float(corr(s_hist, hist) < sigma_2)
+    valid = np.flatnonzero(boxes.valid)
+    if len(valid) == 0:
+        return out
+    rows = hs.hists(boxes.xywh[valid])
+    if tau_hist is not None:
+        with_s = corr_rows(np.vstack([s_hist.reshape(1, -1), rows]), tau_hist)
+        out[valid, 0] = np.abs(with_s[0] - with_s[1:])
+    out[valid, 1] = (corr_rows(rows, s_hist) < sigma_2).astype(np.float64)
     return out
 
 
