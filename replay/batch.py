@@ -272,11 +272,24 @@ class Outcome:
     error: str | None = None
 
 
+#: Thread pools a unit may start; one thread each, so N workers use N cores and no more.
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded() -> None:
+    """Process initialiser: a unit runs on one core (workers, not threads, give parallelism)."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+
+
 def execute_unit(unit: Unit, fn: UnitFn = replay_unit) -> dict[str, Any]:
     """Run ``fn`` for ``unit`` in this process and commit its folder; return its done record.
 
     Errors come back as a record with ``error`` set, so one bad recording never stops a batch.
     """
+    import cv2
+
+    cv2.setNumThreads(1)
     final = Path(unit.out_dir)
     tmp = final.parent / f".tmp-{final.name}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
@@ -364,7 +377,7 @@ class LocalExecutor:
             return
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(max_workers=min(self.workers, len(args)), mp_context=ctx,
-                                    max_tasks_per_child=1) as pool:
+                                    max_tasks_per_child=1, initializer=single_threaded) as pool:
             futures = {pool.submit(fn, *a): i for i, a in enumerate(args)}
             try:
                 for fut in cf.as_completed(futures):
@@ -383,7 +396,8 @@ class LocalExecutor:
 def call_in_fresh_process(fn: Callable[..., Any], *args: Any) -> Any:
     """``fn(*args)`` in a freshly spawned plain Python process (what a local unit gets)."""
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx,
+                                initializer=single_threaded) as pool:
         return pool.submit(fn, *args).result()
 
 
