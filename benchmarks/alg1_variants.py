@@ -87,7 +87,7 @@ def evaluate(path: str, variant: str, terms: bool) -> dict[str, Any]:
     out |= {k: round(classes[k] / n, 4) for k in ("correct", "false_positive", "lost")}
     for key, rows in (("terms_at_truth", at_truth), ("terms_rejected", rejected)):
         if rows:
-            means: list[float] = np.round(np.mean(rows, axis=0), 2).tolist()
+            means = [round(float(v), 2) for v in np.mean(rows, axis=0)]
             out[key] = dict(zip(TERM_NAMES, means, strict=True))
     if at_truth:
         rho = np.sum(at_truth, axis=1)
