@@ -17,6 +17,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -100,7 +101,9 @@ def main() -> None:
 
     # Stages timed one by one around the tracked point.
     first = next(f for f in frames if nearest_object(f.scan, cfg.init) is not None)
-    psi = round_px(laser_to_px(nearest_object(first.scan, cfg.init), lrf))[0]
+    centroid = nearest_object(first.scan, cfg.init)
+    assert centroid is not None
+    psi = round_px(laser_to_px(centroid, lrf))[0]
     offsets = np.vstack([[0, 0], sunflower_offsets(cfg.K, cfg.epsilon)])
     ref = patch_features(patch_stack(lrf_image(first.scan, lrf), [psi], lrf.d), cfg)
     cam_mil, lrf_mil = SafeMil(cfg.mil), SafeMil(cfg.mil)
@@ -117,7 +120,7 @@ def main() -> None:
     if bgr0 is not None and box0 is not None:
         s_hist = HsImage(bgr0, cfg.hist_stride_px).hist(box0)
     for f in frames:
-        ms, img = timed(lambda f=f: lrf_image(f.scan, lrf))
+        ms, img = timed(partial(lrf_image, f.scan, lrf))
         stages["LRF_img"].append(ms)
         pts = psi + offsets
 
@@ -138,9 +141,9 @@ def main() -> None:
                 camera_terms(hs, boxes, s_hist, tau, cfg.sigma_2)
 
             stages["histograms (H-S index + K+1 crops)"].append(timed(hists)[0])
-            stages["camera MIL update"].append(timed(lambda bgr=bgr: cam_mil.update(bgr))[0])
+            stages["camera MIL update"].append(timed(partial(cam_mil.update, bgr))[0])
         lrf_bgr = np.repeat((img * 255)[:, :, None], 3, axis=2)
-        stages["LRF MIL update"].append(timed(lambda b=lrf_bgr: lrf_mil.update(b))[0])
+        stages["LRF MIL update"].append(timed(partial(lrf_mil.update, lrf_bgr))[0])
 
     # Whole steps, with the camera tracker's own time taken out.
     own: list[float] = []
@@ -153,14 +156,14 @@ def main() -> None:
     states = []
     for f in frames:
         timing.ms = 0.0
-        ms, step = timed(lambda f=f: tracker.step(f))
+        ms, step = timed(partial(tracker.step, f))
         states.append(step.state.value)
         if f is not frames[0]:
             own.append(ms - timing.ms)
             camera.append(timing.ms)
     mil_tracker = create("mil")
     mil_tracker.reset(rig, MilConfig())
-    mil_steps = [timed(lambda f=f: mil_tracker.step(f))[0] for f in frames][1:]
+    mil_steps = [timed(partial(mil_tracker.step, f))[0] for f in frames][1:]
 
     med = {k: statistics.median(v) if v else float("nan") for k, v in stages.items()}
     print(f"frames: {len(frames)} from {source}; alg1 states: "
