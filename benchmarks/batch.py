@@ -4,7 +4,7 @@ Target: 2 workers give at least 1.8x the throughput of 1 on 2 cores. Every run s
 cache, so each unit is really computed. Prints the ratios measured in this run and the absolute
 times.
 
-    .venv/bin/python benchmarks/batch.py [--recordings 4] [--duration-s 8] [PATH ...]
+    .venv/bin/python benchmarks/batch.py [--recordings 6] [--duration-s 6] [--no-ray] [PATH ...]
 
 Without PATHs it writes short synthetic recordings (tests/synth.py) into a temp folder.
 """
@@ -52,8 +52,8 @@ def _timed(paths: list[Path], out: Path, executor) -> tuple[float, object]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("paths", nargs="*", type=Path)
-    ap.add_argument("--recordings", type=int, default=4)
-    ap.add_argument("--duration-s", type=float, default=8.0)
+    ap.add_argument("--recordings", type=int, default=6)
+    ap.add_argument("--duration-s", type=float, default=6.0)
     ap.add_argument("--no-ray", action="store_true")
     args = ap.parse_args()
 
