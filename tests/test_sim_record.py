@@ -124,17 +124,30 @@ def test_sample_recordings_are_small_and_sorted() -> None:
     assert size <= 25 * 1024 * 1024
 
 
-def test_closed_loop_follow_drives_from_the_tracker(tmp_path: Path) -> None:
+def _closed_loop_travel_m(out: Path) -> float:
+    """Simulate 5 s with the robot driven by mil; return how far it drove along x."""
     sc = builtin_scenario("paper")
     sc = dataclasses.replace(sc, name="loop", robot=dataclasses.replace(sc.robot, follow="mil"),
                              camera=dataclasses.replace(sc.camera, enabled=False))
-    path = simulate(sc, tmp_path, duration_s=5.0).path
+    path = simulate(sc, out, duration_s=5.0).path
     with open_frames(path, FramesConfig()) as frames:
         got = list(frames)
     start, end = got[0].pose, got[-1].pose
     assert start is not None
     assert end is not None
-    assert end.x_m - start.x_m > 0.3  # it moved towards what the tracker reported
+    return end.x_m - start.x_m
+
+
+def test_closed_loop_follow_drives_from_the_tracker(tmp_path: Path) -> None:
+    # TrackerMIL's random state is process-wide (DESIGN 6): a closed loop is only reproducible
+    # in a fresh process, so it runs in one, as `replay sim` does.
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        travel_m = pool.submit(_closed_loop_travel_m, tmp_path).result(timeout=300)
+    assert travel_m > 0.3  # it moved towards what the tracker reported
+    sc = builtin_scenario("paper")
     with pytest.raises(ScenarioError, match=r"robot\.follow: 'nobody'"):
         simulate(dataclasses.replace(sc, name="nobody", robot=dataclasses.replace(
             sc.robot, follow="nobody")), tmp_path, duration_s=0.2)
