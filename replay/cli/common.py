@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 
 import typer
 
-from replay.errors import ReplayError
+from replay.errors import ConfigError, ReplayError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -47,3 +47,27 @@ def setup_logging(verbose: bool = False) -> None:
     handler.setLevel(logging.DEBUG if verbose else logging.WARNING)
     handler._replay_cli = True  # type: ignore[attr-defined]
     logger.addHandler(handler)
+
+
+TOPIC_HELP = (
+    "Override a topic role: ROLE=TOPIC, ROLE one of scan, image, camera_info, odom, tf, "
+    "tf_static, truth_target, truth_others (repeatable)."
+)
+
+
+def topic_overrides(texts: list[str] | None) -> list[str]:
+    """Turn ``--topic ROLE=TOPIC`` flags into ``frames.topics.ROLE=TOPIC`` config overrides."""
+    import dataclasses
+
+    from replay.config import TopicsConfig
+
+    roles = [f.name for f in dataclasses.fields(TopicsConfig)]
+    out = []
+    for text in texts or []:
+        role, sep, topic = text.partition("=")
+        role = role.strip()
+        if not sep or role not in roles or not topic.strip():
+            raise ConfigError(f"--topic {text!r}: expected ROLE=TOPIC with ROLE one of "
+                              f"{', '.join(roles)}")
+        out.append(f'frames.topics.{role}="{topic.strip()}"')
+    return out

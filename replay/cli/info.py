@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from replay.cli.common import handle_errors
-from replay.config import Clock, FramesConfig, TopicsConfig
+from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
+from replay.config import Clock, ReplayConfig, apply_overrides
 from replay.info import RecordingInfo, recording_info
 
 
@@ -29,7 +29,8 @@ def print_info(info: RecordingInfo, console: Console) -> None:
                   f"{info.message_count} messages, {info.frames} frames")
     topics = Table(title="topics", title_justify="left")
     for col in ("topic", "type", "count", "rate Hz", "role"):
-        topics.add_column(col, justify="right" if col in {"count", "rate Hz"} else "left")
+        topics.add_column(col, justify="right" if col in {"count", "rate Hz"} else "left",
+                          overflow="fold")
     role_of = {v: k for k, v in info.roles.items() if v}
     for t in info.topics:
         topics.add_row(t.name, t.type, str(t.count), _fmt(t.rate_hz), role_of.get(t.name, ""))
@@ -62,11 +63,20 @@ def register(app: typer.Typer) -> None:
                               ] = None,
         image_topic: Annotated[str | None, typer.Option("--image", help="Image topic override.")
                                ] = None,
+        topic: Annotated[list[str] | None, typer.Option("--topic", help=TOPIC_HELP)] = None,
+        rig: Annotated[str | None, typer.Option(
+            "--rig", help="Rig profile name or TOML file, used when tf_static/camera_info lack.")
+        ] = None,
     ) -> None:
         """Topics, roles, rates, skews, rig source and problems of a recording."""
-        cfg = FramesConfig(topics=TopicsConfig(scan=scan_topic, image=image_topic), clock=clock)
+        flags = [f"frames.topics.{role}={name!r}" for role, name in
+                 (("scan", scan_topic), ("image", image_topic)) if name is not None]
+        sets = [*flags, *topic_overrides(topic), f"frames.clock={clock.value!r}"]
+        if rig is not None:
+            sets.append(f"frames.rig={rig!r}")
+        cfg = apply_overrides(ReplayConfig(), sets).frames
         info = recording_info(path, cfg)
         if as_json:
             typer.echo(json.dumps(info.to_dict(), indent=2, allow_nan=False, default=str))
         else:
-            print_info(info, Console(soft_wrap=False))
+            print_info(info, Console(soft_wrap=False, width=max(Console().width, 120)))

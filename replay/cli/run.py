@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from replay.cli.common import handle_errors
+from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
 from replay.config import load_config
 from replay.errors import ConfigError
 
@@ -102,6 +102,8 @@ def run(
     overrides: Annotated[list[str] | None, typer.Option(
         "--set", help="Override a config field: section.field=value (repeatable).",
         show_default=False)] = None,
+    topic: Annotated[list[str] | None, typer.Option(
+        "--topic", help=TOPIC_HELP, show_default=False)] = None,
     start: Annotated[float | None, typer.Option(
         "--start", help="First second to replay, from the recording's start.")] = None,
     end: Annotated[float | None, typer.Option(
@@ -131,7 +133,7 @@ def run(
         raise ConfigError("--log-level off writes no Rerun output; drop --rrd/--spawn/--serve-web")
     if start is not None and end is not None and end <= start:
         raise ConfigError(f"--end {end} must be after --start {start}")
-    cfg = load_config(config, overrides or ())
+    cfg = load_config(config, [*(overrides or ()), *topic_overrides(topic)])
     recording = path if path is not None else default_sample()
     trackers = list(tracker) if tracker else list(DEFAULT_TRACKERS)
 
