@@ -110,8 +110,16 @@ def main() -> None:
     bgr0 = image_bgr(first)
     box0 = c_p_boxes([psi], rig, lrf, person_width_m=cfg.person_width_m,
                      person_height_m=cfg.person_height_m).box(0)
-    if bgr0 is not None and box0 is not None:
-        cam_mil.start(bgr0, box0)
+    if bgr0 is not None and box0 is not None and not cam_mil.start(bgr0, box0):
+        # MIL refuses a box on the image border (DESIGN 6); time it on the same box moved inward,
+        # since an update costs about the same wherever the box is.
+        from replay.trackers.base import Box as _Box
+
+        h, w = bgr0.shape[:2]
+        bw, bh = min(box0.w, w - 80), min(box0.h, h - 80)
+        inner = _Box((w - bw) // 2, (h - bh) // 2, bw, bh)
+        if not cam_mil.start(bgr0, inner):
+            raise SystemExit("TrackerMIL did not initialise on the first image; nothing to time")
     lrf_bgr0 = np.repeat((lrf_image(first.scan, lrf) * 255)[:, :, None], 3, axis=2)
     from replay.trackers.base import Box
 

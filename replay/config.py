@@ -146,9 +146,9 @@ class Alg1Config:
     #: H-S histograms count every hist_stride_px-th pixel of a crop in both directions (1 = all).
     #: For DESIGN 13's budget. On simulated frames stride 2 moves corr by 0.001 (median; 0.005
     #: at p95) and flips 0.2% of n7 decisions; stride 3: 0.006 / 0.021 / 1.1%. alg1's own work
-    #: per frame / one camera TrackerMIL update (benchmarks/tracker.py): about 0.75 at stride 1,
-    #: 0.35 at 2, 0.26 at 3 (target 0.3).
-    hist_stride_px: int = 2
+    #: per frame / one camera TrackerMIL update (benchmarks/tracker.py): about 0.6-0.75 at stride
+    #: 1, 0.30-0.34 at 2, 0.16-0.26 at 3 (target 0.3), so 3 is the default.
+    hist_stride_px: int = 3
 
     def __post_init__(self) -> None:
         _check(self.K >= 1, "K must be >= 1")
