@@ -157,6 +157,10 @@ def register(app: typer.Typer) -> None:
         workers: Workers = None,
         ray: RayAddress = None,
         seed: Annotated[int, typer.Option("--seed", help="Suite seed.")] = 0,
+        config: Annotated[Path | None, typer.Option("--config", help="Config TOML.")] = None,
+        set_: Annotated[list[str] | None, typer.Option(
+            "--set", help="Override a config field, e.g. alg1.n0_columns=common (repeatable).")
+        ] = None,
     ) -> None:
         """The paper's protocol: simulate the paper suite, run alg1 and mil, write Table 1.
 
@@ -164,14 +168,16 @@ def register(app: typer.Typer) -> None:
         `replay protocol --out DIR`; a CI-sized one is `--runs 2 --duration-s 30`. Resumable:
         finished recordings and units are kept in DIR. Writes DIR/protocol.md and DIR/report/.
         """
+        from replay.config import load_config
         from replay.protocol import run_protocol
 
+        cfg = load_config(config, set_ or [])
         console = Console(stderr=True)
         executor = _executor(workers, ray)
         try:
             with unit_progress(console, "simulate") as (on_start, on_outcome):
                 result = run_protocol(out, runs=runs, duration_s=duration_s, seed=seed,
-                                      executor=executor, on_start=on_start,
+                                      cfg=cfg, executor=executor, on_start=on_start,
                                       on_outcome=on_outcome)
         finally:
             executor.close()
