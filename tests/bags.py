@@ -188,3 +188,18 @@ def tiago_bag(path: Path, fmt: BagFormat = BagFormat.MCAP, spec: BagSpec | None 
         for t, topic, msg in events:
             w.write(topic, t, msg)
     return path
+
+
+def truncated_copy(whole: Path, dest: Path, keep: float) -> Path:
+    """Copy a recording (file or bag folder) to ``dest`` with its data file cut to ``keep``."""
+    import shutil
+
+    if whole.is_dir():
+        shutil.copytree(whole, dest)
+        inner = next(dest.glob("*.mcap"))
+    else:
+        inner = dest
+        shutil.copy(whole, dest)
+    data = inner.read_bytes()
+    inner.write_bytes(data[: int(len(data) * keep)])
+    return dest

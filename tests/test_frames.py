@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from bags import NS, T0_NS, BagSpec, tiago_bag
+from bags import NS, T0_NS, BagSpec, tiago_bag, truncated_copy
 
 from replay.config import Clock, FramesConfig, TopicsConfig
 from replay.errors import ReplayError, RoleError
@@ -211,15 +210,7 @@ def test_truncated_recording_yields_frames_and_one_warning(root: Path, tmp_path:
                                                            ) -> None:
     spec = BagSpec(duration_s=1.0, image="bgr8", image_size=(320, 240), noisy_images=True)
     whole = _bag(root, name, spec, fmt)
-    cut = tmp_path / name
-    if whole.is_dir():
-        shutil.copytree(whole, cut)
-        inner = next(cut.glob("*.mcap"))
-    else:
-        inner = cut
-        shutil.copy(whole, cut)
-    data = inner.read_bytes()
-    inner.write_bytes(data[: int(len(data) * 0.6)])
+    cut = truncated_copy(whole, tmp_path / name, 0.6)
     caplog.set_level(logging.WARNING, logger="replay")
     _, frames, _ = _frames(cut)
     assert 0 < len(frames) < 10

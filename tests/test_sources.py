@@ -8,7 +8,7 @@ from io import StringIO
 from pathlib import Path
 
 import pytest
-from bags import BagSpec, tiago_bag
+from bags import BagSpec, tiago_bag, truncated_copy
 from mcap.writer import Writer as McapWriter
 from ruamel.yaml import YAML
 
@@ -155,15 +155,7 @@ def test_truncated_copy_yields_what_was_read(tmp_path: Path, name: str, fmt: Bag
                                              caplog: pytest.LogCaptureFixture) -> None:
     whole = tiago_bag(tmp_path / "whole" / name, fmt, BIG)
     total = sum(1 for _ in open_source(whole).messages())
-    cut = tmp_path / name
-    if whole.is_dir():
-        shutil.copytree(whole, cut)
-        inner = next(cut.glob("*.mcap"))
-    else:
-        inner = cut
-        shutil.copy(whole, cut)
-    data = inner.read_bytes()
-    inner.write_bytes(data[: int(len(data) * 0.7)])
+    cut = truncated_copy(whole, tmp_path / name, 0.7)
     caplog.set_level(logging.WARNING, logger="replay")
     with source_for(cut) as src:
         n = sum(1 for _ in src.messages())
