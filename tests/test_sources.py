@@ -186,6 +186,8 @@ def test_non_recordings_raise_one_line_source_error(tmp_path: Path, name: str) -
         pass
     assert str(path) in str(info.value)
     assert "\n" not in str(info.value)
+    reason = "empty file" if name.startswith("empty") else "does not start like"
+    assert reason in str(info.value)
 
 
 def test_missing_path_and_plain_folder(tmp_path: Path) -> None:

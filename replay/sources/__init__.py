@@ -76,6 +76,26 @@ register_format(Format("mcap", _is_file(".mcap"), McapSource))
 MAGICS: dict[bytes, Callable[[Path], Source]] = {b"#ROSBAG": Ros1Source, b"\x89MCAP": McapSource}
 
 
+#: What a file of each named format starts with, so a wrong file fails with a clear reason.
+EXPECTED_MAGIC: dict[str, tuple[bytes, str]] = {
+    "ros1": (b"#ROSBAG", "a ROS 1 bag ('#ROSBAG V2.0' header)"),
+    "mcap": (b"\x89MCAP", "an MCAP file (MCAP magic)"),
+    "db3": (b"SQLite format 3", "a ROS 2 sqlite3 storage file (SQLite header)"),
+}
+
+
+def _check_magic(p: Path, fmt: str) -> None:
+    if fmt not in EXPECTED_MAGIC or not p.is_file():
+        return
+    magic, what = EXPECTED_MAGIC[fmt]
+    with p.open("rb") as f:
+        head = f.read(len(magic))
+    if not head:
+        raise SourceError("empty file", path=p)
+    if head != magic:
+        raise SourceError(f"not a recording: the file does not start like {what}", path=p)
+
+
 def source_for(path: str | Path) -> Source:
     """The (unopened) source for ``path``; use it as a context manager to open it."""
     p = Path(path)
@@ -83,6 +103,7 @@ def source_for(path: str | Path) -> Source:
         raise SourceError("no such file or folder", path=p)
     for fmt in FORMATS:
         if fmt.matches(p):
+            _check_magic(p, fmt.name)
             return fmt.source(p)
     if p.is_file():
         with p.open("rb") as f:
