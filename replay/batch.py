@@ -250,7 +250,7 @@ def replay_unit(unit: Unit, out_dir: Path) -> dict[str, Any]:
     cfg = unit.config()
     # This process is already fresh and runs one tracker: no second process inside (DESIGN 6).
     result = run_replay(unit.recording, [unit.tracker], cfg, out_dir=out_dir, sinks=(),
-                        isolate=False)
+                        isolate=False, recording_sha256=unit.recording_sha256)
     tsum = result.summary["trackers"][unit.tracker]
     row: dict[str, Any] = group_fields(unit.name, result.summary)
     row.update(scored=tsum.get("scored", True), source=tsum.get("source"))

@@ -156,6 +156,7 @@ def run_replay(
     sinks: Sequence[Sink] = (),
     progress: Progress | None = None,
     isolate: bool = True,
+    recording_sha256: str | None = None,
 ) -> RunResult:
     """Replay ``path`` through ``trackers`` and write ``<out_dir>/<recording>/``.
 
@@ -170,6 +171,8 @@ def run_replay(
         progress: Called as ``progress(frames_done, frames_expected)`` after each frame.
         isolate: Run each tracker in its own fresh process (DESIGN 6). ``False`` steps them here;
             only for callers that already give each (recording, tracker) a fresh process.
+        recording_sha256: The recording's hash when the caller already has it (a batch hashes
+            each recording once); computed from the files otherwise.
 
     Raises:
         ReplayError: Bad input (recording, config, tracker name), also from a worker.
@@ -198,7 +201,7 @@ def run_replay(
             for name in names:
                 sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name),
                                            cfg.seed)
-        sha256 = recording_hash(path)
+        sha256 = recording_sha256 or recording_hash(path)
         tables = {name: run_dir / f"{name}.parquet" for name in names}
         writers = {name: TableWriter(tables[name]) for name in names}
         run_meta = RunMeta(
