@@ -62,7 +62,8 @@ import pandas as pd
 from replay.annotations import load_annotations
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
-from replay.scoring import effective_classes, jsonable, mu, score_run
+from replay.jsonable import jsonable
+from replay.scoring import effective_classes, mu, score_run
 
 log = logging.getLogger("replay.corpus")
 

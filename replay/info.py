@@ -24,7 +24,6 @@ raised: only input that cannot be read at all (missing path, not a recording) ra
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ import numpy as np
 from replay.config import FramesConfig
 from replay.errors import DecodeError, RoleError
 from replay.frames import FrameStream, RoleResult, find_roles
+from replay.jsonable import jsonable
 from replay.sources import Source, source_for
 
 log = logging.getLogger("replay.info")
@@ -70,7 +70,7 @@ class RecordingInfo:
     problems: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return _finite({
+        return jsonable({
             "path": self.path, "format": self.format, "duration_s": round(self.duration_s, 6),
             "message_count": self.message_count,
             "topics": [vars(t) for t in self.topics],
@@ -78,17 +78,6 @@ class RecordingInfo:
             "clock": self.clock, "rig_source": self.rig_source, "rig": self.rig,
             "frames": self.frames, "problems": self.problems,
         })
-
-
-def _finite(value: Any) -> Any:
-    """JSON has no NaN or infinity: such numbers become null."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _topics(src: Source) -> list[TopicInfo]:

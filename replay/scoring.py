@@ -47,6 +47,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from replay.config import ScoringConfig
+from replay.jsonable import jsonable
 from replay.sinks import FrameClass
 
 if TYPE_CHECKING:
@@ -271,21 +272,6 @@ class RunScore:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN becomes None)."""
         return jsonable(asdict(self))
-
-
-def jsonable(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 _UNSCORED_PAPER = {"ended_by": None, "end_stamp_ns": None, "l_m": None, "L_m": None,

@@ -7,39 +7,19 @@ The keys are a public interface: add to them, never rename them. Apart from
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from replay.annotations import AnnotationEvent, sidecar_path
 from replay.atomic import atomic_write_text
 from replay.config import ReplayConfig, to_dict
+from replay.jsonable import jsonable
 from replay.manifest import manifest
 from replay.scoring import RunScore
 from replay.trackers.base import State
 
 SCHEMA = "replay.summary/1"
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON data: numpy scalars as Python numbers, NaN and inf as None, paths as str."""
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 def state_counts(counts: Mapping[str, int]) -> dict[str, int]:

@@ -93,7 +93,7 @@ def score(
         typer.echo(corpus.to_json(), nl=False)
         return
     if as_csv:
-        from replay.scoring import jsonable
+        from replay.jsonable import jsonable
 
         rows = corpus.runs if runs else _groups_rows(corpus)
         typer.echo(_to_csv(jsonable(rows)), nl=False)
