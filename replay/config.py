@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from replay.errors import ConfigError
+from replay.errors import ConfigError, ReplayError
 
 T = TypeVar("T")
 
@@ -368,18 +368,26 @@ def apply_overrides(cfg: ReplayConfig, overrides: Iterable[str]) -> ReplayConfig
     return replay_config_from_dict(data, where="--set")
 
 
+def read_toml(
+    path: str | Path, *, what: str, error: type[ReplayError] = ConfigError
+) -> dict[str, Any]:
+    """Read a TOML file; a missing or malformed one raises ``error`` naming the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"no such {what} file", path=p)
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise error(f"malformed TOML: {err}", path=p) from err
+
+
 def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> ReplayConfig:
     """Load a ReplayConfig from a TOML file (or the defaults) and apply overrides."""
     if path is None:
         cfg = ReplayConfig()
     else:
         p = Path(path)
-        if not p.is_file():
-            raise ConfigError("no such config file", path=p)
-        try:
-            data = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-            raise ConfigError(f"malformed TOML: {err}", path=p) from err
+        data = read_toml(p, what="config")
         try:
             cfg = replay_config_from_dict(data, where="config")
         except ConfigError as err:

@@ -29,7 +29,6 @@ import json
 import logging
 import math
 import random
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,7 +49,7 @@ from replay.batch import (
     run_units,
     write_results,
 )
-from replay.config import ReplayConfig, apply_overrides, to_dict
+from replay.config import ReplayConfig, apply_overrides, read_toml, to_dict
 from replay.errors import ConfigError, ReplayError
 
 log = logging.getLogger("replay.sweep")
@@ -108,12 +107,7 @@ def load_space(path: str | Path, base: ReplayConfig) -> list[Param]:
         ConfigError: naming the file and the offending key (unknown field, bad range, bad type).
     """
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError("no such search space file", path=p)
-    try:
-        data = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"malformed TOML: {err}", path=p) from err
+    data = read_toml(p, what="search space")
     flat = _flatten_space(data)
     if not flat:
         raise ConfigError("the search space is empty (expected e.g. "

@@ -23,6 +23,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from replay.config import read_toml
 from replay.errors import ScenarioError
 
 XY = tuple[float, float]
@@ -233,12 +234,7 @@ FIG1E_ROUTE: tuple[XY, ...] = ((0.0, 0.0), (22.0, 0.0), (22.0, 3.5), (27.0, 3.5)
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file."""
     p = Path(path)
-    if not p.is_file():
-        raise ScenarioError("no such scenario file", path=p)
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"malformed TOML: {err}", path=p) from err
+    doc = read_toml(p, what="scenario", error=ScenarioError)
     return scenario_from_dict(doc, origin=p)
 
 
