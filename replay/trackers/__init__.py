@@ -10,6 +10,11 @@ from replay.trackers.base import (
     Box,
     Event,
     Features,
+    Gate,
+    PersonTrack,
+    Probing,
+    Rejection,
+    RhoTerms,
     State,
     Tracker,
     TrackStep,
@@ -19,5 +24,6 @@ from replay.trackers.base import (
 )
 
 __all__ = [
-    "Box", "Event", "Features", "State", "TrackStep", "Tracker", "create", "names", "register",
+    "Box", "Event", "Features", "Gate", "PersonTrack", "Probing", "Rejection", "RhoTerms",
+    "State", "TrackStep", "Tracker", "create", "names", "register",
 ]

@@ -21,6 +21,8 @@ class State(enum.StrEnum):
     INIT = "init"
     TRACKING = "tracking"
     SEARCHING = "searching"
+    #: The target is believed hidden: no output, no jump, the filter coasts (fusion).
+    OCCLUDED = "occluded"
     LOST = "lost"
 
 
@@ -66,6 +68,64 @@ class Features:
         return (self.n1, self.n2, self.n3, self.n4, self.n5, self.n6, self.n7)
 
 
+@dataclass(frozen=True)
+class PersonTrack:
+    """One tracked person (fusion, legs): an identity with a laser-frame position and velocity.
+
+    Trackers that know the other people report every person track, the target among them, so
+    that CLEAR MOT can count them as hypotheses and the viewer can draw them with their ids.
+    """
+
+    track_id: int
+    #: Laser-frame metres (x forward, y left), like ``TrackStep.target_xy_m``.
+    xy_m: tuple[float, float]
+    velocity_mps: tuple[float, float] = (0.0, 0.0)
+    is_target: bool = False
+    #: The tracker's own confidence in [0, 1] that this is a person.
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
+class Gate:
+    """A motion gate in laser-frame metres: where the target is predicted and how far it may be.
+
+    A point p is inside when (p - center)^T cov^-1 (p - center) <= chi2.
+    """
+
+    center_xy_m: tuple[float, float]
+    cov: tuple[tuple[float, float], tuple[float, float]]
+    chi2: float
+
+
+class Rejection(enum.StrEnum):
+    """Why a candidate was not taken, per candidate, for the viewer and attribution."""
+
+    ACCEPTED = "accepted"
+    GATE = "gate"  # outside the motion gate, whatever its rho
+    RHO = "rho"  # rho over theta
+    APPEARANCE = "appearance"  # the camera vetoed it
+    OTHER_TRACK = "other_track"  # it belongs to another person's track
+
+
+@dataclass(frozen=True)
+class RhoTerms:
+    """rho at one point and its eight weighted terms lambda_i * n_i (i = 0..7; DESIGN 5.2)."""
+
+    rho: float
+    terms: tuple[float, float, float, float, float, float, float, float]
+
+
+@runtime_checkable
+class Probing(Protocol):
+    """A tracker that can evaluate its objective at any laser-frame point of the current frame.
+
+    Called by the runner after ``step`` on the same frame, with the truth; never by the tracker
+    itself, and a tracker never sees truth in ``step``. ``None`` where it cannot evaluate there.
+    """
+
+    def probe(self, frame: Frame, xy_m: tuple[float, float]) -> RhoTerms | None: ...
+
+
 def _empty_px() -> npt.NDArray[np.int64]:
     return np.zeros((0, 2), dtype=np.int64)
 
@@ -100,6 +160,17 @@ class TrackStep:
     sample: npt.NDArray[np.uint8] | None = None
     #: The box the tracker itself tracks in LRF_img (x, y, w, h), e.g. the LRF_p square or MIL box.
     lrf_box: Box | None = None
+    #: Every person track the tracker keeps (fusion, legs), the target flagged; empty otherwise.
+    tracks: tuple[PersonTrack, ...] = ()
+    #: The motion gate the candidates were tested against (fusion), or None.
+    gate: Gate | None = None
+    #: Per candidate, aligned with ``candidates_px``: why it was or was not taken. Empty when
+    #: the tracker does not say.
+    candidates_why: tuple[Rejection, ...] = ()
+    #: rho and its terms at the chosen point, for trackers with rho.
+    chosen_terms: RhoTerms | None = None
+    #: rho and its terms at the truth, filled by the runner through ``Probing`` (never by step).
+    truth_terms: RhoTerms | None = None
 
 
 @runtime_checkable
