@@ -1,0 +1,494 @@
+"""``legs``: the laser-only leg detector and tracker after Leigh et al. (ICRA 2015).
+
+Written from the paper's description (Leigh, Pineau, Olmedo, Zhang, "Person Tracking and
+Following with 2D Laser Scanners"); every parameter is a field of ``[legs]``
+(:class:`replay.legs_config.LegsConfig`).
+
+Per scan:
+
+1. **Clusters** (:func:`replay.trackers.leg_features.cluster_legs`): valid returns within
+   ``cluster_join_m`` of a cluster's point join it; at least ``min_points``, within
+   ``max_detect_range_m``.
+2. **P(leg)** of each cluster from its 17 features, by the random forest (shipped, or ``model``).
+3. **Leg tracks**: one constant-velocity Kalman filter each, state (x, y, vx, vy) in the odom
+   frame (the laser's own frame moved by the robot's pose; without a pose, base_footprint: the
+   robot is taken as still). Prediction with white-acceleration noise ``accel_std_mps2``.
+4. **Global nearest neighbour**: clusters with P(leg) >= ``match_min_p`` are assigned to
+   predicted tracks by ``scipy.optimize.linear_sum_assignment`` on the squared Mahalanobis
+   distance d^2 = r^T S^-1 r (r the centroid's residual, S = H P H^T + R), gated at
+   ``gate_chi2`` and ``gate_max_m``.
+5. **Confidence and deletion**: c <- (1 - g) c + g p with p the matched cluster's P(leg), or 0
+   when the track went unmatched; a track is deleted when c < ``min_confidence`` or its
+   position standard deviation exceeds ``max_std_m``. Unmatched clusters with
+   P(leg) >= ``new_track_min_p`` start tracks, except in static cells of the grid (7).
+6. **People**: two unpaired leg tracks closer than ``max_pair_dist_m`` whose midpoint then
+   moves ``pair_travel_m`` (net displacement, so a still object never gets there through
+   noise) become a person, unless either stands in a static cell. A person keeps its id while
+   one of its legs lives; a person left with one leg takes the nearest unpaired leg within
+   ``max_pair_dist_m`` at once; legs that drift farther apart than that split, the one
+   farther from the person leaving. Its position is the mean of its legs.
+7. **Local occupancy grid** of non-person points: every return not in a cluster of a person's
+   leg adds ``grid_hit_logodds`` to its cell, every cell a beam crosses before its return adds
+   ``grid_free_logodds`` (clamped at +-``grid_clamp_logodds``). Cells at or above
+   ``static_occupied_p`` are static: a table leg or pillar seen for about a second never
+   starts a track or a person there. The grid is updated after the decisions of the scan, so
+   it holds the evidence of earlier scans only; it is re-centred on the robot as it drives.
+8. **Target**: while there is none, the person track nearest to the laser with
+   |bearing| <= ``init.init_sector_deg`` and range <= ``init.init_max_range_m`` (alg1's init
+   rule) becomes the target: state ``tracking``, event ``init`` the first time and
+   ``reacquired`` after a loss. Its identity is then followed; when its person track is
+   deleted the step says ``lost`` (event ``lost``), and the init rule is tried again from the
+   next scan on (state ``lost`` until it finds one).
+
+TrackStep (a :class:`LegsStep`):
+
+- ``target_xy_m``/``target_px``: the target person's position (laser frame / LRF_img pixel).
+- ``candidates_px``/``candidates_rho``: every person track; their "rho" is the **association
+  cost** of the scan: the mean d^2 (4.) of the person's legs that were matched, NaN when none was
+  (the person coasted). ``min_rho`` is the target's. Lower is a closer fit; it shares no scale
+  with alg1's rho.
+- ``tracks``: a PersonTrack per person, the target flagged, confidence = mean of its legs'.
+- The LegsStep extras (clusters, P(leg), leg tracks, the grid) are for the viewer.
+
+Where the published description is unclear, and what was chosen here:
+
+- Clustering: "within 0.13 m of a cluster" is read as within 0.13 m of any of its points among
+  the next ``cluster_window_beams`` valid beams (a neighbourhood search, not all pairs).
+- Confidence: the paper keeps a per-track confidence from the detections and deletes below a
+  threshold without a formula; the running average above is ours.
+- The occupancy grid blocks the start of tracks and people in long-occupied cells; how the
+  paper thresholds "free space" for a new track (unknown cells) is not given: unknown cells do
+  not block here, so a person standing in front at the first scan can be found.
+- A still person (not walking ``pair_travel_m``) is not a person track: the method finds people
+  by legs that move together. The robot following a person who waits is unaffected, since the
+  target's identity is kept once found.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import linear_sum_assignment
+
+from replay.errors import ConfigError
+from replay.legs_config import LegsConfig
+from replay.lrf_image import laser_to_px, round_px
+from replay.rig import Rig
+from replay.trackers.base import Event, PersonTrack, State, TrackStep, register
+from replay.trackers.leg_features import LegClusters, cluster_legs, scan_features
+from replay.types import FloatArray, Frame
+
+IntArray = npt.NDArray[np.int64]
+_BIG = 1e9
+
+
+@dataclass(frozen=True)
+class LegTrackView:
+    """One leg track as the viewer sees it (laser frame)."""
+
+    track_id: int
+    xy_m: tuple[float, float]
+    velocity_mps: tuple[float, float]
+    confidence: float
+    #: The person it belongs to, or -1.
+    person_id: int
+    #: The cluster it was matched to at this scan, or -1.
+    cluster: int
+
+
+def _empty_f() -> FloatArray:
+    return np.zeros(0, dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class LegsStep(TrackStep):
+    """A TrackStep with what the leg tracker saw, for the viewer and training."""
+
+    clusters: LegClusters | None = None
+    #: P(leg) of each cluster.
+    p_leg: FloatArray = field(default_factory=_empty_f)
+    legs: tuple[LegTrackView, ...] = ()
+    #: Clusters matched to the target's legs at this scan.
+    target_clusters: tuple[int, ...] = ()
+    #: The occupancy grid as P(occupied) * 255, rows along odom x, columns along odom y.
+    grid: npt.NDArray[np.uint8] | None = None
+    #: Odom position of the grid's cell (0, 0) corner, and the cell size.
+    grid_origin_xy_m: tuple[float, float] = (0.0, 0.0)
+    grid_res_m: float = 0.05
+
+
+@dataclass
+class _Person:
+    pid: int
+    legs: list[int]
+    xy: FloatArray
+
+
+class _Grid:
+    """A square log-odds grid in the odom frame, re-centred on the robot by whole cells."""
+
+    def __init__(self, cfg: LegsConfig, centre: FloatArray) -> None:
+        self.cfg = cfg
+        self.res = cfg.grid_res_m
+        self.n = int(round(cfg.grid_side_m / self.res))
+        self.logodds = np.zeros((self.n, self.n), dtype=np.float32)
+        self.origin = np.floor(centre / self.res) * self.res - self.n * self.res / 2.0
+        self.static_logodds = math.log(cfg.static_occupied_p / (1.0 - cfg.static_occupied_p))
+        self.samples = self.res * (np.arange(int(math.ceil(cfg.grid_side_m / self.res))) + 0.5)
+
+    def recentre(self, centre: FloatArray) -> None:
+        shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
+        if np.max(np.abs(shift)) * self.res < self.cfg.grid_side_m / 4.0:
+            return
+        di, dj = int(shift[0]), int(shift[1])
+        out = np.zeros_like(self.logodds)
+        n = self.n
+        src = self.logodds[max(0, di):n + min(0, di), max(0, dj):n + min(0, dj)]
+        out[max(0, -di):max(0, -di) + src.shape[0], max(0, -dj):max(0, -dj) + src.shape[1]] = src
+        self.logodds = out
+        self.origin = self.origin + shift * self.res
+
+    def cells(self, xy: FloatArray) -> tuple[IntArray, npt.NDArray[np.bool_]]:
+        """Flat cell index of (N, 2) odom points and whether each is inside."""
+        ij = np.floor((np.asarray(xy).reshape(-1, 2) - self.origin) / self.res).astype(np.int64)
+        inside = np.all((ij >= 0) & (ij < self.n), axis=1)
+        return ij[:, 0] * self.n + ij[:, 1], inside
+
+    def static(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
+        flat, inside = self.cells(xy)
+        out = np.zeros(len(flat), dtype=bool)
+        out[inside] = self.logodds.reshape(-1)[flat[inside]] >= self.static_logodds
+        return out
+
+    def update(self, origin: FloatArray, points: FloatArray, hits: npt.NDArray[np.bool_]) -> None:
+        """Beams from ``origin`` to every point: free cells on the way, hits at ``hits`` points."""
+        size = self.n * self.n
+        if len(points) == 0:
+            return
+        d = points - origin
+        r = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.maximum(r, 1e-9)[:, None]
+        s = self.samples[self.samples < r.max() - self.res]
+        along = s[None, :] < (r[:, None] - self.res)
+        pts = origin + u[:, None, :] * s[None, :, None]
+        flat, inside = self.cells(pts[along])
+        free = np.bincount(flat[inside], minlength=size) > 0
+        hflat, hin = self.cells(points[hits])
+        hit = np.bincount(hflat[hin], minlength=size) > 0
+        free &= ~hit
+        lo = self.logodds.reshape(-1)
+        lo[free] += self.cfg.grid_free_logodds
+        lo[hit] += self.cfg.grid_hit_logodds
+        np.clip(lo, -self.cfg.grid_clamp_logodds, self.cfg.grid_clamp_logodds, out=lo)
+
+    def image(self) -> npt.NDArray[np.uint8]:
+        p = 1.0 / (1.0 + np.exp(-self.logodds))
+        return np.asarray(np.round(p * 255.0), dtype=np.uint8)
+
+
+@register("legs")
+class LegsTracker:
+    """Leg detection (random forest), Kalman leg tracks, people from leg pairs (module doc)."""
+
+    name = "legs"
+
+    def __init__(self) -> None:
+        self._cfg = LegsConfig()
+
+    def reset(self, rig: Rig, config: Any, *, seed: int = 0) -> None:
+        """Forget everything and load the classifier; ``seed`` is unused (no randomness)."""
+        from replay.legs_model import load_model
+
+        if not isinstance(config, LegsConfig):
+            raise ConfigError(f"legs needs a LegsConfig, got {type(config).__name__}")
+        self._cfg = config
+        self._rig = rig
+        self._forest = load_model(config.model).forest
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._x = np.zeros((0, 4))
+        self._p = np.zeros((0, 4, 4))
+        self._conf = np.zeros(0)
+        self._next_leg = 0
+        self._next_person = 0
+        self._people: dict[int, _Person] = {}
+        self._leg_person: dict[int, int] = {}
+        self._pair_start: dict[tuple[int, int], FloatArray] = {}
+        self._grid: _Grid | None = None
+        self._last_ns: int | None = None
+        self._target: int | None = None
+        self._ever = False
+        r = config.meas_std_m**2
+        self._r = np.diag([r, r])
+
+    # ------------------------------------------------------------------ frames
+
+    def _to_odom(self, frame: Frame, xy_laser: FloatArray) -> FloatArray:
+        base = self._rig.laser_to_base(xy_laser)[:, :2]
+        return frame.pose.to_odom(base) if frame.pose is not None else base
+
+    def _to_laser(self, frame: Frame, xy_odom: FloatArray) -> FloatArray:
+        pts = np.asarray(xy_odom, dtype=np.float64).reshape(-1, 2)
+        base = frame.pose.from_odom(pts) if frame.pose is not None else pts
+        return self._rig.base_to_laser(np.column_stack([base, np.zeros(len(base))]))
+
+    # ------------------------------------------------------------------ Kalman
+
+    def _predict(self, dt: float) -> None:
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt
+        q = self._cfg.accel_std_mps2**2
+        g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+        self._x = self._x @ f.T
+        self._p = f @ self._p @ f.T + q * (g @ g.T)
+
+    def _costs(self, cents: FloatArray) -> FloatArray:
+        """(T, M) squared Mahalanobis distances, gated entries at _BIG."""
+        if len(self._ids) == 0 or len(cents) == 0:
+            return np.full((len(self._ids), len(cents)), _BIG)
+        s = self._p[:, :2, :2] + self._r
+        s_inv = np.linalg.inv(s)
+        res = cents[None, :, :] - self._x[:, None, :2]
+        d2 = np.einsum("tmi,tij,tmj->tm", res, s_inv, res)
+        far = np.hypot(res[..., 0], res[..., 1]) > self._cfg.gate_max_m
+        return np.where((d2 > self._cfg.gate_chi2) | far, _BIG, d2)
+
+    def _update(self, rows: IntArray, z: FloatArray) -> None:
+        if len(rows) == 0:
+            return
+        p = self._p[rows]
+        s = p[:, :2, :2] + self._r
+        k = p[:, :, :2] @ np.linalg.inv(s)
+        self._x[rows] = self._x[rows] + np.einsum("tij,tj->ti", k, z - self._x[rows, :2])
+        h = np.zeros((2, 4))
+        h[0, 0] = h[1, 1] = 1.0
+        self._p[rows] = (np.eye(4) - k @ h) @ p
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, frame: Frame) -> LegsStep:
+        cfg = self._cfg
+        scan = frame.scan
+        dt = 0.1 if self._last_ns is None else min(1.0, max(1e-3, (
+            frame.stamp_ns - self._last_ns) / 1e9))
+        self._last_ns = frame.stamp_ns
+        clusters = cluster_legs(scan, join_m=cfg.cluster_join_m,
+                                window_beams=cfg.cluster_window_beams,
+                                min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m)
+        p_leg = self._forest.predict(scan_features(scan, clusters))
+        cents = (self._to_odom(frame, clusters.centroids_xy_m) if len(clusters)
+                 else np.zeros((0, 2)))
+        origin = self._to_odom(frame, np.zeros((1, 2)))[0]
+        if self._grid is None:
+            self._grid = _Grid(cfg, origin)
+        self._grid.recentre(origin)
+
+        # predict, associate, update
+        self._predict(dt)
+        cost = self._costs(cents)
+        cost[:, p_leg < cfg.match_min_p] = _BIG
+        matched_cluster = np.full(len(self._ids), -1, dtype=np.int64)
+        leg_cost = np.full(len(self._ids), np.nan)
+        if cost.size:
+            rows, cols = linear_sum_assignment(cost)
+            ok = cost[rows, cols] < _BIG
+            rows, cols = rows[ok], cols[ok]
+            matched_cluster[rows] = cols
+            leg_cost[rows] = cost[rows, cols]
+            self._update(rows.astype(np.int64), cents[cols])
+        g = cfg.confidence_gain
+        p_match = np.where(matched_cluster >= 0, p_leg[np.maximum(matched_cluster, 0)]
+                           if len(p_leg) else 0.0, 0.0)
+        self._conf = (1.0 - g) * self._conf + g * p_match
+
+        # delete
+        std = np.sqrt(np.maximum(self._p[:, 0, 0], self._p[:, 1, 1])) if len(self._ids) else (
+            np.zeros(0))
+        alive = (self._conf >= cfg.min_confidence) & (std <= cfg.max_std_m)
+        dead = set(self._ids[~alive].tolist())
+        self._keep(alive)
+        matched_cluster, leg_cost = matched_cluster[alive], leg_cost[alive]
+
+        # new tracks
+        used = set(matched_cluster[matched_cluster >= 0].tolist())
+        fresh = [m for m in range(len(clusters))
+                 if m not in used and p_leg[m] >= cfg.new_track_min_p]
+        if fresh:
+            fresh_a = np.asarray(fresh, dtype=np.int64)
+            fresh_a = fresh_a[~self._grid.static(cents[fresh_a])]
+            self._spawn(cents[fresh_a], p_leg[fresh_a])
+            matched_cluster = np.concatenate([matched_cluster, fresh_a])
+            leg_cost = np.concatenate([leg_cost, np.full(len(fresh_a), np.nan)])
+
+        self._update_people(dead)
+
+        # the grid: every return not in a cluster of a person's leg is a hit
+        valid = np.flatnonzero(scan.valid)
+        person_clusters = {int(matched_cluster[i]) for i, tid in enumerate(self._ids.tolist())
+                           if tid in self._leg_person and matched_cluster[i] >= 0}
+        if len(valid):
+            pts = self._to_odom(frame, scan.points_xy[valid])
+            lab = clusters.labels[valid]
+            hits = ~np.isin(lab, list(person_clusters)) if person_clusters else np.ones(
+                len(valid), dtype=bool)
+            self._grid.update(origin, pts, hits)
+
+        return self._output(frame, clusters, p_leg, matched_cluster, leg_cost)
+
+    def _keep(self, alive: npt.NDArray[np.bool_]) -> None:
+        self._ids, self._x = self._ids[alive], self._x[alive]
+        self._p, self._conf = self._p[alive], self._conf[alive]
+
+    def _spawn(self, xy: FloatArray, p: FloatArray) -> None:
+        n = len(xy)
+        if n == 0:
+            return
+        cfg = self._cfg
+        ids = np.arange(self._next_leg, self._next_leg + n, dtype=np.int64)
+        self._next_leg += n
+        x = np.column_stack([xy, np.zeros((n, 2))])
+        cov = np.diag([cfg.meas_std_m**2] * 2 + [cfg.init_vel_std_mps**2] * 2)
+        self._ids = np.concatenate([self._ids, ids])
+        self._x = np.vstack([self._x, x])
+        self._p = np.concatenate([self._p, np.broadcast_to(cov, (n, 4, 4))])
+        self._conf = np.concatenate([self._conf, p])
+
+    # ------------------------------------------------------------------ people
+
+    def _update_people(self, dead: set[int]) -> None:
+        cfg = self._cfg
+        assert self._grid is not None
+        pos = {int(t): self._x[i, :2] for i, t in enumerate(self._ids.tolist())}
+        for pid in sorted(self._people):
+            person = self._people[pid]
+            person.legs = [leg for leg in person.legs if leg not in dead]
+            if len(person.legs) == 2:
+                a, b = person.legs
+                if np.hypot(*(pos[a] - pos[b])) > cfg.max_pair_dist_m:
+                    far = max(person.legs, key=lambda leg: float(np.hypot(*(pos[leg] - person.xy))))
+                    person.legs.remove(far)
+            if not person.legs:
+                del self._people[pid]
+        self._leg_person = {leg: pid for pid, p in self._people.items() for leg in p.legs}
+        unpaired = [t for t in sorted(pos) if t not in self._leg_person]
+        # a person left with one leg takes the nearest free leg at once
+        for pid in sorted(self._people):
+            person = self._people[pid]
+            if len(person.legs) != 1:
+                continue
+            own = pos[person.legs[0]]
+            best = min(unpaired, key=lambda t: float(np.hypot(*(pos[t] - own))), default=None)
+            if best is not None and np.hypot(*(pos[best] - own)) <= cfg.max_pair_dist_m:
+                person.legs.append(best)
+                unpaired.remove(best)
+                self._leg_person[best] = pid
+        # candidate pairs of free legs: a person once their midpoint has moved far enough
+        alive_pairs: dict[tuple[int, int], FloatArray] = {}
+        ready = []
+        for i, a in enumerate(unpaired):
+            for b in unpaired[i + 1:]:
+                gap = float(np.hypot(*(pos[a] - pos[b])))
+                if gap > cfg.max_pair_dist_m:
+                    continue
+                mid = (pos[a] + pos[b]) / 2.0
+                start = self._pair_start.get((a, b), mid)
+                alive_pairs[(a, b)] = start
+                if float(np.hypot(*(mid - start))) >= cfg.pair_travel_m:
+                    ready.append((gap, a, b))
+        self._pair_start = alive_pairs
+        taken: set[int] = set()
+        for _, a, b in sorted(ready):
+            if a in taken or b in taken:
+                continue
+            if self._grid.static(np.stack([pos[a], pos[b]])).any():
+                continue
+            pid = self._next_person
+            self._next_person += 1
+            self._people[pid] = _Person(pid, [a, b], (pos[a] + pos[b]) / 2.0)
+            taken.update((a, b))
+            self._leg_person[a] = self._leg_person[b] = pid
+            self._pair_start.pop((a, b), None)
+        for person in self._people.values():
+            person.xy = np.mean([pos[leg] for leg in person.legs], axis=0)
+
+    # ------------------------------------------------------------------ output
+
+    def _output(self, frame: Frame, clusters: LegClusters, p_leg: FloatArray,
+                matched: IntArray, leg_cost: FloatArray) -> LegsStep:
+        cfg = self._cfg
+        row = {int(t): i for i, t in enumerate(self._ids.tolist())}
+        pids = sorted(self._people)
+        events: list[Event] = []
+        state = State.TRACKING
+        if self._target is not None and self._target not in self._people:
+            self._target = None
+            events.append(Event.LOST)
+            state = State.LOST
+        elif self._target is None:
+            self._target = self._choose(frame, pids)
+            if self._target is None:
+                state = State.LOST if self._ever else State.INIT
+            else:
+                events.append(Event.REACQUIRED if self._ever else Event.INIT)
+                self._ever = True
+        tracks, cand_xy, cand_cost = [], [], []
+        target_xy = None
+        target_cost = float("nan")
+        target_clusters: tuple[int, ...] = ()
+        for pid in pids:
+            person = self._people[pid]
+            idx = [row[leg] for leg in person.legs]
+            xy_l = self._to_laser(frame, person.xy[None, :])[0]
+            vel = self._x[idx, 2:].mean(axis=0)
+            v_l = self._to_laser(frame, (person.xy + vel)[None, :])[0] - xy_l
+            costs = leg_cost[idx]
+            cost = float(np.nanmean(costs)) if np.isfinite(costs).any() else float("nan")
+            is_target = pid == self._target
+            tracks.append(PersonTrack(pid, (float(xy_l[0]), float(xy_l[1])),
+                                      (float(v_l[0]), float(v_l[1])), is_target,
+                                      float(self._conf[idx].mean())))
+            cand_xy.append(xy_l)
+            cand_cost.append(cost)
+            if is_target:
+                target_xy, target_cost = (float(xy_l[0]), float(xy_l[1])), cost
+                target_clusters = tuple(sorted(int(matched[i]) for i in idx if matched[i] >= 0))
+        legs = []
+        if len(self._ids):
+            xy_all = self._to_laser(frame, self._x[:, :2])
+            v_all = self._to_laser(frame, self._x[:, :2] + self._x[:, 2:]) - xy_all
+            for i, tid in enumerate(self._ids.tolist()):
+                legs.append(LegTrackView(int(tid), (float(xy_all[i, 0]), float(xy_all[i, 1])),
+                                         (float(v_all[i, 0]), float(v_all[i, 1])),
+                                         float(self._conf[i]), self._leg_person.get(tid, -1),
+                                         int(matched[i])))
+        cand_px = (round_px(laser_to_px(np.asarray(cand_xy), cfg.lrf)) if cand_xy
+                   else np.zeros((0, 2), dtype=np.int64))
+        target_px = None
+        if target_xy is not None:
+            px = round_px(laser_to_px(np.asarray([target_xy]), cfg.lrf))[0]
+            target_px = (int(px[0]), int(px[1]))
+        assert self._grid is not None
+        return LegsStep(
+            frame.index, frame.stamp_ns, state,
+            target_xy_m=target_xy, target_px=target_px, min_rho=target_cost,
+            candidates_px=cand_px, candidates_rho=np.asarray(cand_cost, dtype=np.float64),
+            events=tuple(events), tracks=tuple(tracks), clusters=clusters, p_leg=p_leg,
+            legs=tuple(legs), target_clusters=target_clusters, grid=self._grid.image(),
+            grid_origin_xy_m=(float(self._grid.origin[0]), float(self._grid.origin[1])),
+            grid_res_m=self._grid.res,
+        )
+
+    def _choose(self, frame: Frame, pids: list[int]) -> int | None:
+        """alg1's init rule over person tracks: the nearest in the sector and range."""
+        init = self._cfg.init
+        best, best_r = None, math.inf
+        for pid in pids:
+            x, y = self._to_laser(frame, self._people[pid].xy[None, :])[0]
+            r = math.hypot(x, y)
+            if abs(math.atan2(y, x)) <= math.radians(init.init_sector_deg) and (
+                    r <= init.init_max_range_m) and r < best_r:
+                best, best_r = pid, r
+        return best
