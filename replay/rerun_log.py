@@ -665,6 +665,9 @@ class RerunSink:
         else:
             self._put(rec, f"world/{t}/estimate", rr.Points3D(np.zeros((0, 3))), empty=True)
         self._log_events(rec, t, scored)
+        from replay.rerun_legs import log_legs_step
+
+        log_legs_step(rec, t, frame, step, self._meta.rig, self._lrf_cfgs.get(t, self._lrf_cfg))
 
     def _log_lrf_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
                       lrf_img: npt.NDArray[np.uint8]) -> None:

@@ -23,7 +23,9 @@ Per scan:
    P(leg) >= ``new_track_min_p`` start tracks, except in static cells of the grid (7).
 6. **People**: two unpaired leg tracks closer than ``max_pair_dist_m`` whose midpoint then
    moves ``pair_travel_m`` (net displacement, so a still object never gets there through
-   noise) become a person, unless either stands in a static cell. A person keeps its id while
+   noise) become a person, unless either stands in a static cell. Each free leg belongs to the
+   candidate pair with the smallest mean gap since the two came together, so a leg waits for
+   its best partner. A person keeps its id while
    one of its legs lives; a person left with one leg takes the nearest unpaired leg within
    ``max_pair_dist_m`` at once; legs that drift farther apart than that split, the one
    farther from the person leaving. Its position is the mean of its legs.
@@ -216,7 +218,8 @@ class LegsTracker:
         self._next_person = 0
         self._people: dict[int, _Person] = {}
         self._leg_person: dict[int, int] = {}
-        self._pair_start: dict[tuple[int, int], FloatArray] = {}
+        #: Candidate pairs of free legs: midpoint when they came together, sum of gaps, scans.
+        self._pair_start: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
         self._grid: _Grid | None = None
         self._last_ns: int | None = None
         self._target: int | None = None
@@ -386,29 +389,33 @@ class LegsTracker:
                 unpaired.remove(best)
                 self._leg_person[best] = pid
         # candidate pairs of free legs: a person once their midpoint has moved far enough
-        alive_pairs: dict[tuple[int, int], FloatArray] = {}
-        ready = []
+        alive_pairs: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
+        ranked = []
         for i, a in enumerate(unpaired):
             for b in unpaired[i + 1:]:
                 gap = float(np.hypot(*(pos[a] - pos[b])))
                 if gap > cfg.max_pair_dist_m:
                     continue
                 mid = (pos[a] + pos[b]) / 2.0
-                start = self._pair_start.get((a, b), mid)
-                alive_pairs[(a, b)] = start
-                if float(np.hypot(*(mid - start))) >= cfg.pair_travel_m:
-                    ready.append((gap, a, b))
+                start, gap_sum, n = self._pair_start.get((a, b), (mid, 0.0, 0))
+                alive_pairs[(a, b)] = (start, gap_sum + gap, n + 1)
+                moved = float(np.hypot(*(mid - start))) >= cfg.pair_travel_m
+                ranked.append(((gap_sum + gap) / (n + 1), a, b, moved))
         self._pair_start = alive_pairs
+        # Each free leg goes to the candidate pair that stayed closest on average (two people
+        # side by side come within max_pair_dist_m too, a person's own legs stay closer); a
+        # pair becomes a person once it has moved far enough, so a leg waits for its best
+        # partner rather than taking the first pair that moved.
         taken: set[int] = set()
-        for _, a, b in sorted(ready):
+        for _, a, b, moved in sorted(ranked):
             if a in taken or b in taken:
                 continue
-            if self._grid.static(np.stack([pos[a], pos[b]])).any():
+            taken.update((a, b))
+            if not moved or self._grid.static(np.stack([pos[a], pos[b]])).any():
                 continue
             pid = self._next_person
             self._next_person += 1
             self._people[pid] = _Person(pid, [a, b], (pos[a] + pos[b]) / 2.0)
-            taken.update((a, b))
             self._leg_person[a] = self._leg_person[b] = pid
             self._pair_start.pop((a, b), None)
         for person in self._people.values():
