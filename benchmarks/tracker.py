@@ -1,5 +1,8 @@
 """Per-frame cost of the tracker cores by stage, and alg1's own work against one TrackerMIL update.
 
+Also the legs tracker's whole step (DESIGN 15: at most 3 ms a scan; the issue: more than 10x
+cheaper than a TrackerMIL update).
+
 DESIGN 13: alg1 per frame, excluding the camera tracker (its update and re-initialisations), must
 cost at most 30% of one TrackerMIL update on the same frame. Prints the ratios measured in this
 run plus the absolute median times.
@@ -24,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from replay.config import Alg1Config, FramesConfig, MilConfig, N0Columns
+from replay.legs_config import LegsConfig
 from replay.lrf_image import laser_to_px, lrf_image, patch_stack, round_px
 from replay.rig import Rig, load_profile
 from replay.trackers import create
@@ -172,6 +176,9 @@ def main() -> None:
     mil_tracker = create("mil")
     mil_tracker.reset(rig, MilConfig())
     mil_steps = [timed(partial(mil_tracker.step, f))[0] for f in frames][1:]
+    legs_tracker = create("legs")
+    legs_tracker.reset(rig, LegsConfig())
+    legs_steps = [timed(partial(legs_tracker.step, f))[0] for f in frames][1:]
 
     med = {k: statistics.median(v) if v else float("nan") for k, v in stages.items()}
     print(f"frames: {len(frames)} from {source}; alg1 states: "
@@ -183,10 +190,16 @@ def main() -> None:
     print(f"  {'alg1 step, own work (no camera MIL)':40s} {own_ms:8.2f}")
     print(f"  {'alg1 step, camera MIL (update+re-init)':40s} {cam_ms:8.2f}")
     print(f"  {'mil step (LRF_img + MIL update)':40s} {statistics.median(mil_steps):8.2f}")
+    legs_ms = statistics.median(legs_steps)
+    print(f"  {'legs step (whole)':40s} {legs_ms:8.2f}  (target <= 3 ms)")
     r_cam = own_ms / med["camera MIL update"]
     r_lrf = own_ms / med["LRF MIL update"]
     print(f"ratio alg1 own work / camera TrackerMIL update: {r_cam:.3f} (target <= 0.3)")
     print(f"ratio alg1 own work / LRF TrackerMIL update:    {r_lrf:.3f} (target <= 0.3)")
+    print(f"ratio legs step / camera TrackerMIL update:     {legs_ms / med['camera MIL update']:.3f}"
+          " (target < 0.1)")
+    print(f"ratio legs step / LRF TrackerMIL update:        {legs_ms / med['LRF MIL update']:.3f}"
+          " (target < 0.1)")
     print(f"config: n0_columns={cfg.n0_columns.value}, K={cfg.K}, "
           f"hist_stride_px={cfg.hist_stride_px}")
 

@@ -85,6 +85,8 @@ class LegsConfig:
     #: A cell at or above this occupancy probability is static: no new leg track starts there
     #: and no person is formed there (ours; 0.95 is about 8 hits in a row).
     static_occupied_p: float = 0.95
+    #: A step carries a copy of the grid (for the viewer) every this many scans; 0: never (ours).
+    grid_snapshot_every: int = 5
 
     def __post_init__(self) -> None:
         _check(self.cluster_join_m > 0, "legs.cluster_join_m must be > 0")
@@ -109,6 +111,7 @@ class LegsConfig:
         _check(self.grid_free_logodds < 0, "legs.grid_free_logodds must be < 0")
         _check(self.grid_clamp_logodds > 0, "legs.grid_clamp_logodds must be > 0")
         _check(0.5 < self.static_occupied_p < 1, "legs.static_occupied_p must be in (0.5, 1)")
+        _check(self.grid_snapshot_every >= 0, "legs.grid_snapshot_every must be >= 0")
 
 
 register_config("legs", LegsConfig)

@@ -7,7 +7,7 @@ Called by the Rerun sink for every step; it logs only for :class:`LegsStep` step
 | ``lrf/<t>/clusters`` | every kept cluster's returns, coloured by P(leg) (blue 0 .. red 1) |
 | ``lrf/<t>/leg_tracks`` | leg tracks (``L<id>``, confidence), ``.../velocity`` arrows (1 s) |
 | ``lrf/<t>/people`` | person tracks (``P<id>``, the target starred), ``.../velocity`` arrows |
-| ``lrf/<t>/grid`` | the occupancy grid resampled onto LRF_img (PNG, every 5th frame): orange |
+| ``lrf/<t>/grid`` | the occupancy grid resampled onto LRF_img (PNG, on the scans whose step carries it): orange |
 |  | occupied, cyan free |
 
 The grid lives in odom; it is warped into the laser's pixels with the frame's pose, so it lines
@@ -34,8 +34,6 @@ PERSON_COLOUR = (255, 220, 0)
 LEG_COLOUR = (0, 220, 255)
 OCCUPIED_RGB = (255, 140, 0)
 FREE_RGB = (0, 170, 255)
-#: The grid changes slowly and is the costly part: it is logged (as PNG) every this many frames.
-GRID_EVERY_FRAMES = 5
 
 
 def p_colours(p: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]:
@@ -113,7 +111,7 @@ def log_legs_step(rec: rr.RecordingStream, t: str, frame: Frame, step: TrackStep
         origins=_px([p.xy_m for p in people], cfg),
         vectors=_vel_px([p.velocity_mps for p in people], cfg), colors=colours, radii=1.2,
         draw_order=31.0))
-    if step.grid is not None and frame.index % GRID_EVERY_FRAMES == 0:
+    if step.grid is not None:
         rgba = grid_on_lrf(step, frame, rig, cfg)
         ok, png = cv2.imencode(".png", np.ascontiguousarray(rgba[..., [2, 1, 0, 3]]))
         if ok:

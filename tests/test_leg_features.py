@@ -108,3 +108,33 @@ def test_empty_scan() -> None:
     scan = scan_of([np.nan] * 5)
     c = cluster_legs(scan, join_m=0.13, window_beams=3, min_points=3, max_range_m=10.0)
     assert len(c) == 0 and scan_features(scan, c).shape == (0, len(FEATURE_NAMES))
+
+
+def test_scan_features_equal_the_per_cluster_reference() -> None:
+    rng = np.random.default_rng(3)
+    angles = np.radians(np.linspace(-120, 120, 683))
+    ranges = np.full(683, 4.0)
+    for centre in (60, 200, 330, 420, 600):  # leg-like bumps, one a flat board
+        w = 6 + centre % 7
+        ranges[centre - w:centre + w] = 1.0 + centre / 300 - 0.05 * np.cos(
+            np.linspace(-1.2, 1.2, 2 * w)) * (centre != 420)
+    ranges += rng.normal(0, 0.01, 683)
+    ranges[rng.random(683) < 0.03] = np.nan
+    scan = Scan(0, "laser", float(angles[0]), float(angles[1] - angles[0]), 0.02, 20.0, ranges)
+    c = cluster_legs(scan, join_m=0.13, window_beams=3, min_points=1, max_range_m=10.0)
+    assert len(c) >= 5
+    fast = scan_features(scan, c)
+    for i, (beams, pts) in enumerate(zip(c.beams, c.points_xy_m, strict=True)):
+        right, left = occlusion_flags(scan, beams)
+        ref = cluster_features(pts, occluded_right=right, occluded_left=left)
+        np.testing.assert_allclose(fast[i], ref, rtol=1e-6, atol=1e-9, err_msg=f"cluster {i}")
+
+
+def test_a_stray_return_does_not_split_a_cluster() -> None:
+    # a far return between two near ones: the near points link over it (window 3), the stray
+    # point stands alone; with window 1 the near run splits in two
+    scan = scan_of([2.0, 2.0, 2.0, 4.0, 2.0, 2.0, 2.0, 3.0, 3.0, 3.0])
+    c = cluster_legs(scan, join_m=0.13, window_beams=3, min_points=1, max_range_m=10.0)
+    assert [b.tolist() for b in c.beams] == [[0, 1, 2, 4, 5, 6], [3], [7, 8, 9]]
+    one = cluster_legs(scan, join_m=0.13, window_beams=1, min_points=1, max_range_m=10.0)
+    assert [b.tolist() for b in one.beams] == [[0, 1, 2], [3], [4, 5, 6], [7, 8, 9]]

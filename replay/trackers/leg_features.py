@@ -50,8 +50,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from replay.types import FloatArray, Scan
 
@@ -100,19 +98,7 @@ def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: in
         return LegClusters((), (), np.zeros((0, 2)), labels_all)
     pts = scan.points_xy[beams]
     n = len(beams)
-    rows, cols = [], []
-    for k in range(1, max(1, window_beams) + 1):
-        if k >= n:
-            break
-        near = np.hypot(*(pts[k:] - pts[:-k]).T) < join_m
-        idx = np.flatnonzero(near)
-        rows.append(idx)
-        cols.append(idx + k)
-    r = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
-    c = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
-    graph = coo_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
-    # connected_components numbers components by their lowest node: already in beam order
+    comp = _components(pts, join_m, max(1, window_beams))
     sizes = np.bincount(comp)
     cx = np.bincount(comp, weights=pts[:, 0]) / sizes
     cy = np.bincount(comp, weights=pts[:, 1]) / sizes
@@ -130,22 +116,59 @@ def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: in
     return LegClusters(tuple(out_b), tuple(out_p), cents, labels_all)
 
 
+def _components(pts: FloatArray, join_m: float, window: int) -> IntArray:
+    """Connected components of the points linked to any of the next ``window`` points closer
+    than ``join_m``, numbered 0.. in order of their first point.
+
+    Links to the next point make runs (a cumulative sum); the few longer links, over a stray
+    point, then merge runs with a small union-find.
+    """
+    n = len(pts)
+    link1 = np.hypot(*(pts[1:] - pts[:-1]).T) < join_m
+    run = np.concatenate([[0], np.cumsum(~link1)]).astype(np.int64)
+    parent = list(range(int(run[-1]) + 1))
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    merged = False
+    for k in range(2, window + 1):
+        if k >= n:
+            break
+        near = np.flatnonzero((np.hypot(*(pts[k:] - pts[:-k]).T) < join_m)
+                              & (run[k:] != run[:-k]))
+        for i in near.tolist():
+            a, b = root(int(run[i])), root(int(run[i + k]))
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+                merged = True
+    if not merged:
+        return run
+    # a root is the lowest run of its component, so sorted roots follow the first points
+    roots = np.array([root(r) for r in range(len(parent))], dtype=np.int64)
+    return np.asarray(np.searchsorted(np.unique(roots), roots)[run], dtype=np.int64)
+
+
 def _circle_fit(pts: FloatArray, linearity: float) -> tuple[float, float]:
     """(circularity, radius) of the Kasa least-squares circle through ``pts``."""
     n = len(pts)
     if n < 3:
         return linearity, RADIUS_CAP_M
-    a = np.column_stack([pts, np.ones(n)])
-    b = -(pts[:, 0] ** 2 + pts[:, 1] ** 2)
+    c = pts - pts.mean(axis=0)  # centred: the same circle, better conditioned
+    a = np.column_stack([c, np.ones(n)])
+    b = -(c[:, 0] ** 2 + c[:, 1] ** 2)
     sol, _, rank, sv = np.linalg.lstsq(a, b, rcond=None)
-    if rank < 3 or sv[-1] < 1e-9 * max(1.0, sv[0]):
+    if rank < 3 or sv[-1] < 1e-6 * sv[0]:
         return linearity, RADIUS_CAP_M
     xc, yc = -sol[0] / 2.0, -sol[1] / 2.0
     r2 = xc * xc + yc * yc - sol[2]
     if not np.isfinite(r2) or r2 <= 0 or r2 > RADIUS_CAP_M**2:
         return linearity, RADIUS_CAP_M
     radius = float(np.sqrt(r2))
-    res = radius - np.hypot(pts[:, 0] - xc, pts[:, 1] - yc)
+    res = radius - np.hypot(c[:, 0] - xc, c[:, 1] - yc)
     return float(res @ res), radius
 
 
@@ -204,10 +227,111 @@ def occlusion_flags(scan: Scan, beams: IntArray) -> tuple[bool, bool]:
     return right, left
 
 
+def _seg_sum(values: FloatArray, seg: IntArray, m: int) -> FloatArray:
+    return np.bincount(seg, weights=values, minlength=m)
+
+
+def _seg_median(v: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> FloatArray:
+    """The median of ``v`` within each segment (points grouped by ``seg`` in order)."""
+    order = np.lexsort((v, seg))
+    sv = v[order]
+    return (sv[starts + (n - 1) // 2] + sv[starts + n // 2]) / 2.0
+
+
 def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
-    """(M, N_FEATURES) features of every kept cluster of ``scan``."""
-    out = np.zeros((len(clusters), N_FEATURES), dtype=np.float64)
-    for i, (beams, pts) in enumerate(zip(clusters.beams, clusters.points_xy_m, strict=True)):
-        right, left = occlusion_flags(scan, beams)
-        out[i] = cluster_features(pts, occluded_right=right, occluded_left=left)
+    """(M, N_FEATURES) features of every kept cluster of ``scan``, all clusters at once.
+
+    The same values as :func:`cluster_features` per cluster (a test checks it), computed with
+    segment sums so the cost hardly grows with the number of clusters.
+    """
+    m = len(clusters)
+    out = np.zeros((m, N_FEATURES), dtype=np.float64)
+    if m == 0:
+        return out
+    n = np.array([len(b) for b in clusters.beams], dtype=np.int64)
+    p = np.concatenate(clusters.points_xy_m)
+    beams = np.concatenate(clusters.beams)
+    seg = np.repeat(np.arange(m), n)
+    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
+    ends = starts + n - 1
+    nf = n.astype(np.float64)
+    x, y = p[:, 0], p[:, 1]
+    mean = np.column_stack([_seg_sum(x, seg, m), _seg_sum(y, seg, m)]) / nf[:, None]
+    dev = p - mean[seg]
+    out[:, 0] = nf
+    ss = _seg_sum((dev * dev).sum(axis=1), seg, m)
+    out[:, 1] = np.sqrt(np.divide(ss, nf - 1, out=np.zeros(m), where=n > 1))
+    med = np.column_stack([_seg_median(x, seg, starts, n), _seg_median(y, seg, starts, n)])
+    out[:, 2] = _seg_sum(np.hypot(*(p - med[seg]).T), seg, m) / nf
+    out[:, 3] = np.hypot(*(p[ends] - p[starts]).T)
+    sxx = _seg_sum(dev[:, 0] ** 2, seg, m)
+    syy = _seg_sum(dev[:, 1] ** 2, seg, m)
+    sxy = _seg_sum(dev[:, 0] * dev[:, 1], seg, m)
+    lam = (sxx + syy) / 2.0 - np.sqrt(((sxx - syy) / 2.0) ** 2 + sxy**2)
+    linearity = np.where(n > 2, np.maximum(lam, 0.0), 0.0)
+    out[:, 4] = linearity
+    out[:, 5], out[:, 6] = _circle_fits(dev, seg, m, n, linearity)
+    same = seg[1:] == seg[:-1]
+    steps = np.hypot(*(p[1:] - p[:-1]).T)[same]
+    sseg = seg[1:][same]
+    length = _seg_sum(steps, sseg, m)
+    out[:, 7] = length
+    mean_step = np.divide(length, nf - 1, out=np.zeros(m), where=n > 1)
+    var_step = np.divide(_seg_sum((steps - mean_step[sseg]) ** 2, sseg, m), nf - 1,
+                         out=np.zeros(m), where=n > 1)
+    out[:, 8] = np.where(n > 2, np.sqrt(var_step), 0.0)
+    inner = np.flatnonzero((seg[1:-1] == seg[:-2]) & (seg[1:-1] == seg[2:])) + 1
+    if len(inner):
+        iseg = seg[inner]
+        prev, here, nxt = p[inner - 1], p[inner], p[inner + 1]
+        a = np.hypot(*(here - prev).T)
+        b = np.hypot(*(nxt - here).T)
+        c = np.hypot(*(nxt - prev).T)
+        area2 = np.abs((here[:, 0] - prev[:, 0]) * (nxt[:, 1] - prev[:, 1])
+                       - (here[:, 1] - prev[:, 1]) * (nxt[:, 0] - prev[:, 0]))
+        denom = a * b * c
+        k = np.divide(2.0 * area2, denom, out=np.zeros_like(denom), where=denom > 1e-12)
+        n_in = np.maximum(nf - 2, 1.0)
+        out[:, 9] = _seg_sum(k, iseg, m) / n_in
+        out[:, 10] = _seg_sum(_angle_between(here - prev, nxt - here), iseg, m) / n_in
+        ins = _angle_between(p[starts[iseg]] - here, p[ends[iseg]] - here)
+        ins_mean = _seg_sum(ins, iseg, m) / n_in
+        out[:, 11] = np.where(n > 2, ins_mean, 0.0)
+        out[:, 12] = np.where(n > 2, np.sqrt(_seg_sum((ins - ins_mean[iseg]) ** 2, iseg, m)
+                                             / n_in), 0.0)
+    out[:, 13] = np.hypot(mean[:, 0], mean[:, 1])
+    out[:, 14] = out[:, 13] / nf
+    r = scan.ranges_m
+    lo, hi = beams[starts], beams[ends]
+    before = np.where(lo > 0, r[np.maximum(lo - 1, 0)], np.nan)
+    after = np.where(hi + 1 < r.size, r[np.minimum(hi + 1, r.size - 1)], np.nan)
+    with np.errstate(invalid="ignore"):
+        out[:, 15] = (np.isfinite(before) & (before < r[lo])).astype(np.float64)
+        out[:, 16] = (np.isfinite(after) & (after < r[hi])).astype(np.float64)
     return out
+
+
+def _circle_fits(dev: FloatArray, seg: IntArray, m: int, n: IntArray,
+                 linearity: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Kasa fits of every cluster at once, on points centred on their mean (better conditioned;
+    the circle is the same). Degenerate systems (collinear points, n < 3) get the cap."""
+    u, v = dev[:, 0], dev[:, 1]
+    cols = (u, v, np.ones_like(u))
+    ata = np.empty((m, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            ata[:, i, j] = ata[:, j, i] = _seg_sum(cols[i] * cols[j], seg, m)
+    rhs = -(u * u + v * v)
+    atb = np.stack([_seg_sum(col * rhs, seg, m) for col in cols], axis=1)
+    det = np.linalg.det(ata)
+    scale = np.trace(ata, axis1=1, axis2=2) ** 3
+    ok = (n >= 3) & np.isfinite(det) & (det > 1e-12 * np.maximum(scale, 1e-300))
+    safe = np.where(ok[:, None, None], ata, np.eye(3))
+    sol = np.linalg.solve(safe, atb[:, :, None])[:, :, 0]
+    uc, vc = -sol[:, 0] / 2.0, -sol[:, 1] / 2.0
+    r2 = uc * uc + vc * vc - sol[:, 2]
+    ok &= np.isfinite(r2) & (r2 > 0) & (r2 <= RADIUS_CAP_M**2)
+    radius = np.where(ok, np.sqrt(np.where(ok, r2, 1.0)), RADIUS_CAP_M)
+    res = radius[seg] - np.hypot(u - uc[seg], v - vc[seg])
+    circ = np.where(ok, _seg_sum(res * res, seg, m), linearity)
+    return circ, radius

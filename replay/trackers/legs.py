@@ -31,7 +31,8 @@ Per scan:
    farther from the person leaving. Its position is the mean of its legs.
 7. **Local occupancy grid** of non-person points: every return not in a cluster of a person's
    leg adds ``grid_hit_logodds`` to its cell, every cell a beam crosses before its return adds
-   ``grid_free_logodds`` (clamped at +-``grid_clamp_logodds``). Cells at or above
+   ``grid_free_logodds`` (clamped at +-``grid_clamp_logodds``); the crossed cells are the
+   filled scan polygon. Cells at or above
    ``static_occupied_p`` are static: a table leg or pillar seen for about a second never
    starts a track or a person there. The grid is updated after the decisions of the scan, so
    it holds the evidence of earlier scans only; it is re-centred on the robot as it drives.
@@ -72,6 +73,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
@@ -116,7 +118,8 @@ class LegsStep(TrackStep):
     legs: tuple[LegTrackView, ...] = ()
     #: Clusters matched to the target's legs at this scan.
     target_clusters: tuple[int, ...] = ()
-    #: The occupancy grid as P(occupied) * 255, rows along odom x, columns along odom y.
+    #: The occupancy grid as P(occupied) * 255, rows along odom x, columns along odom y; only
+    #: every ``grid_snapshot_every`` scans (None otherwise).
     grid: npt.NDArray[np.uint8] | None = None
     #: Odom position of the grid's cell (0, 0) corner, and the cell size.
     grid_origin_xy_m: tuple[float, float] = (0.0, 0.0)
@@ -140,7 +143,12 @@ class _Grid:
         self.logodds = np.zeros((self.n, self.n), dtype=np.float32)
         self.origin = np.floor(centre / self.res) * self.res - self.n * self.res / 2.0
         self.static_logodds = math.log(cfg.static_occupied_p / (1.0 - cfg.static_occupied_p))
-        self.samples = self.res * (np.arange(int(math.ceil(cfg.grid_side_m / self.res))) + 0.5)
+        # P(occupied) * 255 of log-odds quantised to 1/32: the grid image by table look-up
+        self._q = 32.0
+        k = np.arange(-int(cfg.grid_clamp_logodds * self._q) - 1,
+                      int(cfg.grid_clamp_logodds * self._q) + 2)
+        self._lut = np.round(255.0 / (1.0 + np.exp(-k / self._q))).astype(np.uint8)
+        self._lut_off = -int(k[0])
 
     def recentre(self, centre: FloatArray) -> None:
         shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
@@ -166,21 +174,32 @@ class _Grid:
         out[inside] = self.logodds.reshape(-1)[flat[inside]] >= self.static_logodds
         return out
 
-    def update(self, origin: FloatArray, points: FloatArray, hits: npt.NDArray[np.bool_]) -> None:
-        """Beams from ``origin`` to every point: free cells on the way, hits at ``hits`` points."""
-        size = self.n * self.n
+    def update(self, origin: FloatArray, points: FloatArray, beams: IntArray,
+               hits: npt.NDArray[np.bool_]) -> None:
+        """One scan from ``origin``: the returns at ``hits`` are hits, the area the beams crossed
+        is free.
+
+        The free area is the scan polygon (the origin, then the returns in beam order, back to
+        the origin across every run of invalid beams) filled with OpenCV, less the hit cells:
+        one raster fill instead of a walk along every beam.
+        """
         if len(points) == 0:
             return
-        d = points - origin
-        r = np.hypot(d[:, 0], d[:, 1])
-        u = d / np.maximum(r, 1e-9)[:, None]
-        s = self.samples[self.samples < r.max() - self.res]
-        along = s[None, :] < (r[:, None] - self.res)
-        pts = origin + u[:, None, :] * s[None, :, None]
-        flat, inside = self.cells(pts[along])
-        free = np.bincount(flat[inside], minlength=size) > 0
+        size = self.n * self.n
+        gap = np.flatnonzero(np.diff(beams) > 1) + 1
+        parts = np.split((points - self.origin) / self.res, gap)
+        o = (origin - self.origin) / self.res
+        poly = np.concatenate([np.vstack([o, part, o]) for part in parts])
+        fixed = np.round(poly[:, ::-1] * 16.0).astype(np.int32)  # (x=col, y=row), 4 bits
+        mask = np.zeros((self.n, self.n), dtype=np.uint8)
+        cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+        free = mask.reshape(-1).astype(bool)
+        hit = np.zeros(size, dtype=bool)
         hflat, hin = self.cells(points[hits])
-        hit = np.bincount(hflat[hin], minlength=size) > 0
+        hit[hflat[hin]] = True
+        # the cells around a return (where the polygon's edge runs) are not evidence of free
+        allr, allin = self.cells(points)
+        free[allr[allin]] = False
         free &= ~hit
         lo = self.logodds.reshape(-1)
         lo[free] += self.cfg.grid_free_logodds
@@ -188,8 +207,8 @@ class _Grid:
         np.clip(lo, -self.cfg.grid_clamp_logodds, self.cfg.grid_clamp_logodds, out=lo)
 
     def image(self) -> npt.NDArray[np.uint8]:
-        p = 1.0 / (1.0 + np.exp(-self.logodds))
-        return np.asarray(np.round(p * 255.0), dtype=np.uint8)
+        q = np.rint(self.logodds * self._q).astype(np.int64) + self._lut_off
+        return self._lut[q]
 
 
 @register("legs")
@@ -232,6 +251,13 @@ class LegsTracker:
     def _to_odom(self, frame: Frame, xy_laser: FloatArray) -> FloatArray:
         base = self._rig.laser_to_base(xy_laser)[:, :2]
         return frame.pose.to_odom(base) if frame.pose is not None else base
+
+    def _rotate_to_laser(self, frame: Frame, v_odom: FloatArray) -> FloatArray:
+        """Odom-frame vectors (velocities) in the laser frame."""
+        yaw = self._rig.laser_in_base.yaw_rad + (frame.pose.yaw_rad if frame.pose else 0.0)
+        c, s = math.cos(yaw), math.sin(yaw)
+        v = np.asarray(v_odom, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]])
 
     def _to_laser(self, frame: Frame, xy_odom: FloatArray) -> FloatArray:
         pts = np.asarray(xy_odom, dtype=np.float64).reshape(-1, 2)
@@ -337,7 +363,7 @@ class LegsTracker:
             lab = clusters.labels[valid]
             hits = ~np.isin(lab, list(person_clusters)) if person_clusters else np.ones(
                 len(valid), dtype=bool)
-            self._grid.update(origin, pts, hits)
+            self._grid.update(origin, pts, valid, hits)
 
         return self._output(frame, clusters, p_leg, matched_cluster, leg_cost)
 
@@ -441,49 +467,52 @@ class LegsTracker:
             else:
                 events.append(Event.REACQUIRED if self._ever else Event.INIT)
                 self._ever = True
-        tracks, cand_xy, cand_cost = [], [], []
+        tracks, cand_cost = [], []
         target_xy = None
         target_cost = float("nan")
         target_clusters: tuple[int, ...] = ()
-        for pid in pids:
+        xy_p = self._to_laser(frame, np.array([self._people[pid].xy for pid in pids])) if pids \
+            else np.zeros((0, 2))
+        for k, pid in enumerate(pids):
             person = self._people[pid]
             idx = [row[leg] for leg in person.legs]
-            xy_l = self._to_laser(frame, person.xy[None, :])[0]
             vel = self._x[idx, 2:].mean(axis=0)
-            v_l = self._to_laser(frame, (person.xy + vel)[None, :])[0] - xy_l
+            v_l = self._rotate_to_laser(frame, vel)[0]
             costs = leg_cost[idx]
             cost = float(np.nanmean(costs)) if np.isfinite(costs).any() else float("nan")
             is_target = pid == self._target
-            tracks.append(PersonTrack(pid, (float(xy_l[0]), float(xy_l[1])),
-                                      (float(v_l[0]), float(v_l[1])), is_target,
+            xy = (float(xy_p[k, 0]), float(xy_p[k, 1]))
+            tracks.append(PersonTrack(pid, xy, (float(v_l[0]), float(v_l[1])), is_target,
                                       float(self._conf[idx].mean())))
-            cand_xy.append(xy_l)
             cand_cost.append(cost)
             if is_target:
-                target_xy, target_cost = (float(xy_l[0]), float(xy_l[1])), cost
+                target_xy, target_cost = xy, cost
                 target_clusters = tuple(sorted(int(matched[i]) for i in idx if matched[i] >= 0))
         legs = []
         if len(self._ids):
             xy_all = self._to_laser(frame, self._x[:, :2])
-            v_all = self._to_laser(frame, self._x[:, :2] + self._x[:, 2:]) - xy_all
+            v_all = self._rotate_to_laser(frame, self._x[:, 2:])
             for i, tid in enumerate(self._ids.tolist()):
                 legs.append(LegTrackView(int(tid), (float(xy_all[i, 0]), float(xy_all[i, 1])),
                                          (float(v_all[i, 0]), float(v_all[i, 1])),
                                          float(self._conf[i]), self._leg_person.get(tid, -1),
                                          int(matched[i])))
-        cand_px = (round_px(laser_to_px(np.asarray(cand_xy), cfg.lrf)) if cand_xy
+        cand_xy = xy_p
+        cand_px = (round_px(laser_to_px(cand_xy, cfg.lrf)) if len(cand_xy)
                    else np.zeros((0, 2), dtype=np.int64))
         target_px = None
         if target_xy is not None:
             px = round_px(laser_to_px(np.asarray([target_xy]), cfg.lrf))[0]
             target_px = (int(px[0]), int(px[1]))
         assert self._grid is not None
+        every = cfg.grid_snapshot_every
+        grid = self._grid.image() if every and frame.index % every == 0 else None
         return LegsStep(
             frame.index, frame.stamp_ns, state,
             target_xy_m=target_xy, target_px=target_px, min_rho=target_cost,
             candidates_px=cand_px, candidates_rho=np.asarray(cand_cost, dtype=np.float64),
             events=tuple(events), tracks=tuple(tracks), clusters=clusters, p_leg=p_leg,
-            legs=tuple(legs), target_clusters=target_clusters, grid=self._grid.image(),
+            legs=tuple(legs), target_clusters=target_clusters, grid=grid,
             grid_origin_xy_m=(float(self._grid.origin[0]), float(self._grid.origin[1])),
             grid_res_m=self._grid.res,
         )
