@@ -196,10 +196,9 @@ def main() -> None:
     r_lrf = own_ms / med["LRF MIL update"]
     print(f"ratio alg1 own work / camera TrackerMIL update: {r_cam:.3f} (target <= 0.3)")
     print(f"ratio alg1 own work / LRF TrackerMIL update:    {r_lrf:.3f} (target <= 0.3)")
-    print(f"ratio legs step / camera TrackerMIL update:     {legs_ms / med['camera MIL update']:.3f}"
-          " (target < 0.1)")
-    print(f"ratio legs step / LRF TrackerMIL update:        {legs_ms / med['LRF MIL update']:.3f}"
-          " (target < 0.1)")
+    l_cam, l_lrf = legs_ms / med["camera MIL update"], legs_ms / med["LRF MIL update"]
+    print(f"ratio legs step / camera TrackerMIL update:     {l_cam:.3f} (target < 0.1)")
+    print(f"ratio legs step / LRF TrackerMIL update:        {l_lrf:.3f} (target < 0.1)")
     print(f"config: n0_columns={cfg.n0_columns.value}, K={cfg.K}, "
           f"hist_stride_px={cfg.hist_stride_px}")
 

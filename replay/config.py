@@ -394,4 +394,4 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
             raise ConfigError(err.reason, path=p) from err
     return apply_overrides(cfg, overrides)
 
-from replay import legs_config as legs_config  # noqa: E402,F401  (registers [legs])
+from replay import legs_config as legs_config  # noqa: E402  (registers [legs])

@@ -65,7 +65,7 @@ def installed_sklearn_version() -> str | None:
         from importlib.metadata import version
 
         return version("scikit-learn")
-    except Exception:  # noqa: BLE001  (not installed: nothing to compare)
+    except Exception:
         return None
 
 
@@ -137,7 +137,7 @@ def export_forest(rf: Any) -> dict[str, np.ndarray]:
 def save_model(out: Path, arrays: dict[str, np.ndarray], manifest: dict[str, Any]) -> Path:
     """Write ``out`` (.npz, compressed) and its manifest atomically; returns the manifest path."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
     data = buf.getvalue()
     full = {"schema": SCHEMA, "feature_names": list(FEATURE_NAMES),
             "npz_sha256": hashlib.sha256(data).hexdigest(), **manifest}

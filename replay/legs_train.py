@@ -67,7 +67,7 @@ class Samples:
 
     def summary(self) -> dict[str, Any]:
         return {"source": self.source, "sha256": self.sha256, "labels": self.how,
-                "frames": self.frames, "clusters": int(len(self.y)),
+                "frames": self.frames, "clusters": len(self.y),
                 "legs": int(self.y.sum())}
 
 
@@ -170,9 +170,12 @@ def _sim_frames(sc: Any, duration_s: float | None) -> Iterator[tuple[Scan, Float
                         legs.append(ankle)
                 if body.person.clothing is Clothing.SKIRT:
                     skirts.extend(legs[-4:])
-            to_laser = (lambda pts: laser_world.inverse_apply(np.asarray(pts))[:, :2]
-                        if pts else np.zeros((0, 2)))
-            yield scan, to_laser(legs), to_laser(skirts)
+            yield scan, _in_frame(laser_world, legs), _in_frame(laser_world, skirts)
+
+
+def _in_frame(tf: Any, pts: list[np.ndarray]) -> FloatArray:
+    """World points (N, 3) in the frame ``tf`` places, as (N, 2)."""
+    return tf.inverse_apply(np.asarray(pts))[:, :2] if pts else np.zeros((0, 2))
 
 
 def sim_samples(sc: Any, cfg: LegsConfig, *, duration_s: float | None = None,
@@ -219,10 +222,10 @@ def _people_in_laser(frame: Frame, rig: Any) -> FloatArray | None:
     t = frame.truth
     if t is None:
         return None
-    pts = []
+    pts: list[tuple[float, float]] = []
     if t.target_xy_m is not None:
         pts.append(t.target_xy_m)
-    pts.extend(tuple(map(float, o)) for o in np.asarray(t.others_xy_m).reshape(-1, 2))
+    pts.extend((float(o[0]), float(o[1])) for o in np.asarray(t.others_xy_m).reshape(-1, 2))
     if not pts:
         return np.zeros((0, 2))
     odom = np.asarray(pts, dtype=np.float64)
@@ -289,7 +292,7 @@ def _annotated_samples(path: Path, sha: str, frames: list[Frame], events: list[A
             end = e.t_end_ns if e.t_end_ns is not None else e.t_ns
             if e.t_ns <= frame.stamp_ns <= end:
                 label = 0 if str(e.kind) == "false_positive" else 1
-        if label is None or not step.target_clusters:
+        if label is None or not step.target_clusters or step.clusters is None:
             continue
         feats = scan_features(frame.scan, step.clusters)[list(step.target_clusters)]
         xs.append(feats)
@@ -313,7 +316,8 @@ class ForestParams:
 
 
 def split(samples: Sequence[Samples], holdout: float) -> tuple[np.ndarray, ...]:
-    """(x_train, y_train, x_test, y_test): the last ``holdout`` of each source's frames held back."""
+    """(x_train, y_train, x_test, y_test); the last ``holdout`` of each source's frames is held
+    back."""
     parts: list[list[np.ndarray]] = [[], [], [], []]
     for s in samples:
         cut = math.floor(s.frames * (1.0 - holdout))
@@ -341,10 +345,9 @@ def train(samples: Sequence[Samples], params: ForestParams) -> tuple[Any, dict[s
         from sklearn.ensemble import RandomForestClassifier
     except ImportError as err:
         raise ConfigError("train-legs needs scikit-learn: pip install 'replay[train]'") from err
-    from replay.trackers.leg_forest import LegForest
-    from replay.trackers.leg_features import N_FEATURES
-
     from replay.legs_model import export_forest
+    from replay.trackers.leg_features import N_FEATURES
+    from replay.trackers.leg_forest import LegForest
 
     x_tr, y_tr, x_te, y_te = split(samples, params.holdout)
     if len(set(y_tr.tolist())) < 2:
@@ -356,9 +359,9 @@ def train(samples: Sequence[Samples], params: ForestParams) -> tuple[Any, dict[s
         random_state=params.seed, n_jobs=1)
     rf.fit(x_tr.astype(np.float32), y_tr)
     forest = LegForest.from_arrays(export_forest(rf), N_FEATURES)
-    evaluation: dict[str, Any] = {"train_clusters": int(len(y_tr)),
+    evaluation: dict[str, Any] = {"train_clusters": len(y_tr),
                                   "train_legs": int(y_tr.sum()),
-                                  "test_clusters": int(len(y_te)), "test_legs": int(y_te.sum())}
+                                  "test_clusters": len(y_te), "test_legs": int(y_te.sum())}
     if len(y_te):
         evaluation["held_back"] = precision_recall(y_te, forest.predict(x_te))
     return rf, evaluation

@@ -7,8 +7,8 @@ Called by the Rerun sink for every step; it logs only for :class:`LegsStep` step
 | ``lrf/<t>/clusters`` | every kept cluster's returns, coloured by P(leg) (blue 0 .. red 1) |
 | ``lrf/<t>/leg_tracks`` | leg tracks (``L<id>``, confidence), ``.../velocity`` arrows (1 s) |
 | ``lrf/<t>/people`` | person tracks (``P<id>``, the target starred), ``.../velocity`` arrows |
-| ``lrf/<t>/grid`` | the occupancy grid resampled onto LRF_img (PNG, on the scans whose step carries it): orange |
-|  | occupied, cyan free |
+| ``lrf/<t>/grid`` | the occupancy grid warped onto LRF_img (PNG, when the step carries one): |
+|  | orange occupied, cyan free |
 
 The grid lives in odom; it is warped into the laser's pixels with the frame's pose, so it lines
 up with LRF_img. Clusters, tracks and the grid are drawn over LRF_img (draw order).
@@ -26,6 +26,7 @@ import rerun as rr
 from replay.config import LrfImageConfig
 from replay.lrf_image import laser_to_px
 from replay.rig import Rig
+from replay.sinks import RunMeta
 from replay.trackers.base import TrackStep
 from replay.types import Frame
 
@@ -79,12 +80,12 @@ def _vel_px(v: npt.ArrayLike, cfg: LrfImageConfig) -> npt.NDArray[np.float64]:
     return np.asarray(v, dtype=np.float64).reshape(-1, 2)[:, ::-1] * (cfg.n / cfg.side_m)
 
 
-def log_legs_step(rec: rr.RecordingStream, t: str, frame: Frame, step: TrackStep, rig: Rig,
-                  cfg: LrfImageConfig) -> None:
+def log_legs_step(rec: rr.RecordingStream, t: str, frame: Frame, step: TrackStep,
+                  meta: RunMeta | None, cfg: LrfImageConfig) -> None:
     """Log a LegsStep's clusters, leg and person tracks and grid; anything else is ignored."""
     from replay.trackers.legs import LegsStep
 
-    if not isinstance(step, LegsStep):
+    if not isinstance(step, LegsStep) or meta is None:
         return
     cl = step.clusters
     if cl is not None and len(cl):
@@ -112,7 +113,7 @@ def log_legs_step(rec: rr.RecordingStream, t: str, frame: Frame, step: TrackStep
         vectors=_vel_px([p.velocity_mps for p in people], cfg), colors=colours, radii=1.2,
         draw_order=31.0))
     if step.grid is not None:
-        rgba = grid_on_lrf(step, frame, rig, cfg)
+        rgba = grid_on_lrf(step, frame, meta.rig, cfg)
         ok, png = cv2.imencode(".png", np.ascontiguousarray(rgba[..., [2, 1, 0, 3]]))
         if ok:
             rec.log(f"lrf/{t}/grid", rr.EncodedImage(contents=png.tobytes(),

@@ -667,7 +667,7 @@ class RerunSink:
         self._log_events(rec, t, scored)
         from replay.rerun_legs import log_legs_step
 
-        log_legs_step(rec, t, frame, step, self._meta.rig, self._lrf_cfgs.get(t, self._lrf_cfg))
+        log_legs_step(rec, t, frame, step, self._meta, self._lrf_cfgs.get(t, self._lrf_cfg))
 
     def _log_lrf_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
                       lrf_img: npt.NDArray[np.uint8]) -> None:

@@ -73,7 +73,8 @@ def test_single_point() -> None:
     assert f["range_m"] == pytest.approx(5.0)
     assert f["range_per_point_m"] == pytest.approx(5.0)
     assert f["radius_m"] == RADIUS_CAP_M
-    assert f["occluded_left"] == 1.0 and f["occluded_right"] == 0.0
+    assert f["occluded_left"] == 1.0
+    assert f["occluded_right"] == 0.0
     zero = [k for k in FEATURE_NAMES if k not in
             ("n_points", "range_m", "range_per_point_m", "radius_m", "occluded_left")]
     assert all(f[k] == 0.0 for k in zero)
@@ -107,7 +108,8 @@ def test_clusters_and_occlusion() -> None:
 def test_empty_scan() -> None:
     scan = scan_of([np.nan] * 5)
     c = cluster_legs(scan, join_m=0.13, window_beams=3, min_points=3, max_range_m=10.0)
-    assert len(c) == 0 and scan_features(scan, c).shape == (0, len(FEATURE_NAMES))
+    assert len(c) == 0
+    assert scan_features(scan, c).shape == (0, len(FEATURE_NAMES))
 
 
 def test_scan_features_equal_the_per_cluster_reference() -> None:

@@ -104,8 +104,10 @@ def test_a_walking_leg_pair_becomes_one_person_track() -> None:
     assert all(s.state == State.INIT for s in steps[:first])
     for s in steps[first:]:
         (person,) = s.tracks
-        assert person.is_target and s.target_xy_m == person.xy_m
-        assert len(s.candidates_px) == 1 and s.min_rho == s.candidates_rho[0]
+        assert person.is_target
+        assert s.target_xy_m == person.xy_m
+        assert len(s.candidates_px) == 1
+        assert s.min_rho == s.candidates_rho[0]
         # the laser follows 1.2 m behind the legs' centres; clusters lie on their near sides
         assert s.target_xy_m is not None
         assert math.hypot(s.target_xy_m[0] - 1.2, s.target_xy_m[1]) < 0.2
@@ -122,7 +124,8 @@ def test_a_static_table_never_becomes_a_person() -> None:
     # a person walks past the table: one person, never the table
     both = run(frames_of(lambda t: TABLE + walking_legs(t, x0=0.8, y=-0.2), 60))
     people = [p for s in both for p in s.tracks]
-    assert people and {p.track_id for p in people} == {people[0].track_id}
+    assert people
+    assert {p.track_id for p in people} == {people[0].track_id}
     assert all(p.xy_m[1] < 0.3 for p in people), "on the person's path, not at the table"
 
 
@@ -149,11 +152,14 @@ def test_lost_when_the_person_is_gone_then_reacquired() -> None:
     assert kinds == [Event.INIT, Event.LOST, Event.REACQUIRED]
     lost_at = events[1][0]
     assert 25 <= lost_at <= 35, "deleted within about 1 s of vanishing at 2.5 s"
-    assert steps[lost_at].state == State.LOST and steps[lost_at].target_xy_m is None
+    assert steps[lost_at].state == State.LOST
+    assert steps[lost_at].target_xy_m is None
     assert all(s.state == State.LOST for s in steps[lost_at:events[2][0]])
     before = {p.track_id for s in steps[:lost_at] for p in s.tracks}
     after = {p.track_id for s in steps[events[2][0]:] for p in s.tracks}
-    assert before and after and not before & after, "a new identity after the loss"
+    assert before
+    assert after
+    assert not before & after, "a new identity after the loss"
 
 
 def test_the_init_rule_picks_the_nearest_person_in_the_sector() -> None:
@@ -167,16 +173,19 @@ def test_the_init_rule_picks_the_nearest_person_in_the_sector() -> None:
     def first_target(cfg: LegsConfig) -> tuple[float, float]:
         for s in run(frames_of(scene, 40), cfg):
             if s.target_xy_m is not None:
-                assert s.events == (Event.INIT,) and len(s.tracks) == 2
+                assert s.events == (Event.INIT,)
+                assert len(s.tracks) == 2
                 return s.target_xy_m
         raise AssertionError("no target")
 
     x, y = first_target(LegsConfig())
-    assert y < -1.0 and math.hypot(x, y) <= 2.0, "B: in range first"
+    assert y < -1.0, "B: in range first"
+    assert math.hypot(x, y) <= 2.0
     narrow = dataclasses.replace(LegsConfig(), init=dataclasses.replace(
         LegsConfig().init, init_sector_deg=20.0))
     x, y = first_target(narrow)
-    assert abs(y) < 0.3 and x <= 2.0, "A: B is outside a 20 deg sector"
+    assert abs(y) < 0.3, "A: B is outside a 20 deg sector"
+    assert x <= 2.0
 
 
 def test_deterministic() -> None:
@@ -186,8 +195,11 @@ def test_deterministic() -> None:
     a = run(frames_of(scene, 40, seed=4))
     b = run(frames_of(scene, 40, seed=4))
     for x, y in zip(a, b, strict=True):
-        assert x.state == y.state and x.target_xy_m == y.target_xy_m and x.tracks == y.tracks
-        assert x.legs == y.legs and x.events == y.events
+        assert x.state == y.state
+        assert x.target_xy_m == y.target_xy_m
+        assert x.tracks == y.tracks
+        assert x.legs == y.legs
+        assert x.events == y.events
         np.testing.assert_array_equal(x.p_leg, y.p_leg)
         assert (x.grid is None) == (y.grid is None)
         if x.grid is not None and y.grid is not None:

@@ -27,7 +27,8 @@ def held_back(name: str, duration_s: float) -> tuple[np.ndarray, np.ndarray, np.
 
 def test_legs_are_told_from_walls_and_table_legs() -> None:
     x, y, p = held_back("hard_furniture", 8.0)
-    assert y.sum() > 50 and (y == 0).sum() > 50
+    assert y.sum() > 50
+    assert (y == 0).sum() > 50
     pr = precision_recall(y, p)
     assert pr["precision"] >= 0.85, pr
     assert pr["recall"] >= 0.85, pr
@@ -37,9 +38,11 @@ def test_legs_are_told_from_walls_and_table_legs() -> None:
     assert np.mean(p[small] < 0.5) >= 0.8
     # walls (wide clusters) all are
     wide = (y == 0) & (x[:, 3] > 0.5)
-    assert wide.sum() >= 10 and np.all(p[wide] < 0.5)
+    assert wide.sum() >= 10
+    assert np.all(p[wide] < 0.5)
 
 
 def test_the_manifest_names_other_seeds() -> None:
     sources = [r["source"] for r in load_model("").manifest["recordings"]]
-    assert sources and not any(s.endswith(f"_s{SEED:03d}") for s in sources)
+    assert sources
+    assert not any(s.endswith(f"_s{SEED:03d}") for s in sources)

@@ -46,11 +46,13 @@ def test_the_shipped_model_is_small_and_described() -> None:
     model = load_model("")
     man = model.manifest
     assert man["feature_names"] == list(FEATURE_NAMES)
-    assert man["sklearn_version"] and man["recordings"]
+    assert man["sklearn_version"]
+    assert man["recordings"]
     assert all({"source", "sha256", "frames", "clusters", "legs"} <= set(r)
                for r in man["recordings"])
     held = man["evaluation"]["held_back"]
-    assert held["precision"] >= 0.85 and held["recall"] >= 0.85
+    assert held["precision"] >= 0.85
+    assert held["recall"] >= 0.85
     # read as plain arrays: no pickled objects inside
     with np.load(npz, allow_pickle=False) as z:
         assert all(z[k].dtype != object for k in z.files)
@@ -82,10 +84,12 @@ def test_another_sklearn_version_is_said_clearly(tmp_path: Path,
     with caplog.at_level(logging.WARNING, logger="replay.legs"):
         load_model(str(npz))
     (msg,) = [r.getMessage() for r in caplog.records]
-    assert "scikit-learn 0.1.0" in msg and "train-legs" in msg and "\n" not in msg
+    assert "scikit-learn 0.1.0" in msg
+    assert "train-legs" in msg
+    assert "\n" not in msg
 
 
-@pytest.mark.parametrize("breakage, expected", [
+@pytest.mark.parametrize(("breakage", "expected"), [
     ("not a zip", "not a leg model"),
     ("no manifest", "has no manifest"),
     ("manifest for another model", "does not describe this model"),
@@ -122,7 +126,8 @@ def test_wrong_format_is_one_line(tmp_path: Path, breakage: str, expected: str) 
     load_model.cache_clear()
     with pytest.raises(ModelError, match=expected) as err:
         load_model(str(npz))
-    assert "\n" not in str(err.value) and str(tmp_path) in str(err.value)
+    assert "\n" not in str(err.value)
+    assert str(tmp_path) in str(err.value)
 
 
 def _rehash(man: Path, npz: Path) -> None:
@@ -167,16 +172,22 @@ def test_train_legs_on_a_recording_with_truth(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert "(truth)" in res.output
     (entry,) = load_model(str(out)).manifest["recordings"]
-    assert entry["labels"] == "truth" and len(entry["sha256"]) == 64 and entry["legs"] > 0
+    assert entry["labels"] == "truth"
+    assert len(entry["sha256"]) == 64
+    assert entry["legs"] > 0
 
 
 def test_train_legs_bad_input_exits_2(tmp_path: Path) -> None:
     res = runner.invoke(app, ["train-legs", "-o", str(tmp_path / "m.npz")])
-    assert res.exit_code == 2 and "give recordings" in res.output
+    assert res.exit_code == 2
+    assert "give recordings" in res.output
     res = runner.invoke(app, ["train-legs", "--suite", "x", "-o", str(tmp_path / "m.npz")])
-    assert res.exit_code == 2 and "--suite 'x'" in res.output
+    assert res.exit_code == 2
+    assert "--suite 'x'" in res.output
     res = runner.invoke(app, ["train-legs", "--suite", "hard", "-o", str(tmp_path / "m.pkl")])
-    assert res.exit_code == 2 and ".npz" in res.output
+    assert res.exit_code == 2
+    assert ".npz" in res.output
     res = runner.invoke(app, ["train-legs", str(tmp_path / "nothing.bag"),
                               "-o", str(tmp_path / "m.npz")])
-    assert res.exit_code == 2 and "nothing.bag" in res.output
+    assert res.exit_code == 2
+    assert "nothing.bag" in res.output

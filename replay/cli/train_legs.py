@@ -1,9 +1,9 @@
-"""``replay train-legs RECORDINGS... [--suite paper|hard] -o MODEL.npz``: train the leg classifier."""
+"""``replay train-legs RECORDINGS... [--suite paper|hard] -o MODEL.npz``: train P(leg)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -88,7 +88,7 @@ def register(app: typer.Typer) -> None:
     del train_legs_cmd
 
 
-def _suite_scenarios(name: str, runs: int, seed: int) -> list[object]:
+def _suite_scenarios(name: str, runs: int, seed: int) -> list[Any]:
     from replay.sim.scenario import Clothing
     from replay.sim.suites import Suite, suite
 

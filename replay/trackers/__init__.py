@@ -5,8 +5,8 @@ or touches files.
 """
 
 from replay.trackers import alg1 as alg1
-from replay.trackers import mil as mil
 from replay.trackers import legs as legs
+from replay.trackers import mil as mil
 from replay.trackers.base import (
     Box,
     Event,

@@ -97,7 +97,7 @@ def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: in
     if len(beams) == 0:
         return LegClusters((), (), np.zeros((0, 2)), labels_all)
     pts = scan.points_xy[beams]
-    n = len(beams)
+    len(beams)
     comp = _components(pts, join_m, max(1, window_beams))
     sizes = np.bincount(comp)
     cx = np.bincount(comp, weights=pts[:, 0]) / sizes
@@ -228,7 +228,7 @@ def occlusion_flags(scan: Scan, beams: IntArray) -> tuple[bool, bool]:
 
 
 def _seg_sum(values: FloatArray, seg: IntArray, m: int) -> FloatArray:
-    return np.bincount(seg, weights=values, minlength=m)
+    return np.asarray(np.bincount(seg, weights=values, minlength=m), dtype=np.float64)
 
 
 def _seg_median(v: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> FloatArray:

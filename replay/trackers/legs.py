@@ -139,7 +139,7 @@ class _Grid:
     def __init__(self, cfg: LegsConfig, centre: FloatArray) -> None:
         self.cfg = cfg
         self.res = cfg.grid_res_m
-        self.n = int(round(cfg.grid_side_m / self.res))
+        self.n = round(cfg.grid_side_m / self.res)
         self.logodds = np.zeros((self.n, self.n), dtype=np.float32)
         self.origin = np.floor(centre / self.res) * self.res - self.n * self.res / 2.0
         self.static_logodds = math.log(cfg.static_occupied_p / (1.0 - cfg.static_occupied_p))
