@@ -269,7 +269,7 @@ def recording_samples(path: Path, cfg: LegsConfig, frames_cfg: FramesConfig,
             if progress is not None:
                 progress(str(path), i + 1, len(frames))
         return _samples(str(path), sha, xs, ys, fis, len(frames), "truth")
-    events = [e for e in load_annotations(path) if e.tracker == "legs"
+    events = [e for e in load_annotations(path) if e.tracker in ("legs", "*")
               and str(e.kind) in ("false_positive", "ok")]
     if not events:
         raise ConfigError("the recording has neither truth nor false_positive/ok annotations "

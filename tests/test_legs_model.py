@@ -191,3 +191,29 @@ def test_train_legs_bad_input_exits_2(tmp_path: Path) -> None:
                               "-o", str(tmp_path / "m.npz")])
     assert res.exit_code == 2
     assert "nothing.bag" in res.output
+
+
+def test_train_legs_on_annotated_spans(tmp_path: Path) -> None:
+    pytest.importorskip("sklearn")
+    from synth import T0_NS, SynthSpec, write_recording
+
+    from replay.annotations import add_annotations, new_event
+
+    ok = write_recording(tmp_path / "ok", SynthSpec(truth=False, images=False)).path
+    bad = write_recording(tmp_path / "bad", SynthSpec(truth=False, images=False, seed=1)).path
+    ns = 1_000_000_000
+    add_annotations(ok, [new_event("legs", "ok", T0_NS + 2 * ns, T0_NS + 6 * ns)])
+    add_annotations(bad, [new_event("*", "false_positive", T0_NS + 2 * ns, T0_NS + 6 * ns)])
+    out = tmp_path / "m.npz"
+    res = runner.invoke(app, ["train-legs", str(ok), str(bad), "--trees", "3", "--holdout", "0",
+                              "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    recs = load_model(str(out)).manifest["recordings"]
+    assert [r["labels"] for r in recs] == ["annotations", "annotations"]
+    # the target's two leg clusters per tracked scan: legs in the ok span, non-legs in the other
+    assert recs[0]["legs"] == recs[0]["clusters"] > 10
+    assert recs[1]["legs"] == 0
+    assert recs[1]["clusters"] > 10
+    res = runner.invoke(app, ["train-legs", str(ok), "-o", str(out)])
+    assert res.exit_code == 2
+    assert "both legs and non-legs" in res.output
