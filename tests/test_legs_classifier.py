@@ -26,7 +26,7 @@ def held_back(name: str, duration_s: float) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def test_legs_are_told_from_walls_and_table_legs() -> None:
-    x, y, p = held_back("hard_furniture", 8.0)
+    x, y, p = held_back("hard_furniture", 16.0)  # the table comes into view after 10 s
     assert y.sum() > 50
     assert (y == 0).sum() > 50
     pr = precision_recall(y, p)
