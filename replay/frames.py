@@ -14,6 +14,7 @@ window, so non-monotonic stamps do not break pairing.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import logging
 import math
 from collections.abc import Callable, Iterator, Sequence
@@ -28,6 +29,7 @@ from replay.config import Clock, FramesConfig, TopicsConfig
 from replay.errors import DecodeError, ReplayError, RoleError
 from replay.rig import Rig, Transform, load_profile
 from replay.sources import Conn, Source, normalize_name, source_for
+from replay.tf_mounts import combined_edges, frames_named
 from replay.types import CameraImage, FloatArray, Frame, Pose2D, Truth
 
 log = logging.getLogger("replay.frames")
@@ -43,6 +45,8 @@ MAX_GAP_NS = 1 * NS
 PRUNE_EVERY = 8
 #: How many tf_static messages are read for the rig, and from how far into the recording.
 MAX_STATIC_MESSAGES = 200
+#: How many /tf messages are read to find mounts that are static there (no /tf_static).
+MAX_TF_MESSAGES = 400
 STATIC_WINDOW_NS = 10 * NS
 
 DEFAULT_PROFILE = "tiago-webcam"
@@ -204,21 +208,39 @@ def lookup(graph: dict[str, list[tuple[str, Transform]]], base: str, target: str
 
 
 def build_rig(cfg: FramesConfig, *, static_edges: Sequence[decode.TfEdge],
-              camera: Any, laser_frame: str | None, camera_frame: str | None) -> Rig:
-    """tf_static + camera_info where the recording has them, the profile for the rest.
+              camera: Any, laser_frame: str | None, camera_frame: str | None,
+              tf_edges: Sequence[decode.TfEdge] = (), path: Path | None = None) -> Rig:
+    """tf_static (or mounts static in /tf) + camera_info where the recording has them, the
+    profile for the rest.
 
-    An explicit ``cfg.rig`` wins over the recording. ``Rig.source`` says what was used.
+    An explicit ``cfg.rig`` wins over the recording. ``Rig.source`` says what was used. When the
+    profile stands in for a mount although tf names that sensor's frame, a warning says so.
     """
     profile = load_profile(cfg.rig or DEFAULT_PROFILE)
     if cfg.rig:
         return profile
     graph = static_graph(static_edges)
-    base = next((b for b in BASE_FRAMES if b in graph), BASE_FRAMES[0])
-    laser_tf = lookup(graph, base, laser_frame) if laser_frame else None
-    cam_tf = lookup(graph, base, camera_frame) if camera_frame else None
-    parts: list[str] = []
-    if laser_tf is not None or cam_tf is not None:
-        parts.append("tf_static")
+    full = static_graph(combined_edges(static_edges, tf_edges)) if tf_edges else graph
+    base = next((b for b in BASE_FRAMES if b in full), BASE_FRAMES[0])
+
+    def mount(frame: str | None) -> tuple[Transform | None, str | None]:
+        if not frame:
+            return None, None
+        for name, g in (("tf_static", graph), ("tf", full)):
+            tf = lookup(g, base, frame)
+            if tf is not None:
+                return tf, name
+        return None, None
+
+    laser_tf, laser_from = mount(laser_frame)
+    cam_tf, cam_from = mount(camera_frame)
+    named = frames_named([*static_edges, *tf_edges])
+    for what, frame, found in (("laser", laser_frame, laser_tf), ("camera", camera_frame, cam_tf)):
+        if found is None and frame and frame in named:
+            log.warning("%s: tf names the %s frame %s but gives no fixed transform from %s to it; "
+                        "using the %s mount of %s (pass --rig to choose)", path or "recording",
+                        what, frame, base, what, profile.source)
+    parts = [name for name in ("tf_static", "tf") if name in (laser_from, cam_from)]
     if camera is not None:
         parts.append("camera_info")
     if laser_tf is None or cam_tf is None or camera is None:
@@ -449,10 +471,14 @@ class FrameStream:
             return build_rig(self.cfg, static_edges=(), camera=None, laser_frame=None,
                              camera_frame=None)
         first = self._prefetch({"tf_static": MAX_STATIC_MESSAGES, "camera_info": 1, "scan": 1,
-                                "image": 1})
+                                "image": 1, "tf": MAX_TF_MESSAGES})
         edges: list[decode.TfEdge] = []
         for msg in first["tf_static"]:
             edges.extend(decode.tf_message(msg))
+        tf_edges: list[decode.TfEdge] = []
+        for msg in first["tf"]:
+            with contextlib.suppress(Exception):  # a damaged /tf message only costs its edges
+                tf_edges.extend(decode.tf_message(msg))
         camera = None
         info = first["camera_info"]
         if info:
@@ -467,7 +493,7 @@ class FrameStream:
         if camera_frame is None and info:
             camera_frame = decode.frame_name(info[0].header.frame_id)
         return build_rig(self.cfg, static_edges=edges, camera=camera, laser_frame=laser_frame,
-                         camera_frame=camera_frame)
+                         camera_frame=camera_frame, tf_edges=tf_edges, path=self.path)
 
     # ------------------------------------------------------------------ iterate
     def __iter__(self) -> Iterator[Frame]:

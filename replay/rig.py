@@ -178,11 +178,21 @@ def load_profile(name_or_path: str | Path) -> Rig:
     return rig_from_mapping(doc, source=where, origin=origin)
 
 
+def _builtin_camera() -> dict[str, Any]:
+    text = resources.files("replay").joinpath(f"data/{BUILTIN_PROFILES[0]}.toml").read_text()
+    camera: dict[str, Any] = tomllib.loads(text)["camera"]
+    return camera
+
+
 def rig_from_mapping(doc: dict[str, Any], *, source: str, origin: str | Path = "rig") -> Rig:
-    """Build a Rig from the rig TOML schema (see replay/data/tiago-webcam.toml)."""
+    """Build a Rig from the rig TOML schema (see replay/data/tiago-webcam.toml).
+
+    ``[camera]`` may be left out (a laser-only robot): the built-in profile's camera then stands
+    in, so that the camera-less trackers run and camera-using ones see no image anyway.
+    """
     try:
         laser = doc["laser"]
-        cam = doc["camera"]
+        cam = doc["camera"] if "camera" in doc else _builtin_camera()
         laser_tf = Transform.from_rpy(laser.get("xyz", [0, 0, 0]), laser.get("rpy", [0, 0, 0]))
         body = Transform.from_rpy(cam.get("xyz", [0, 0, 0]), cam.get("rpy", [0, 0, 0]))
         cam_tf = Transform(body.rotation @ BODY_FROM_OPTICAL, body.translation)

@@ -47,7 +47,7 @@ def test_rig_toml_errors(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no such rig profile"):
         load_profile(tmp_path / "nope.toml")
     bad = tmp_path / "rig.toml"
-    bad.write_text("[laser]\nxyz = [0, 0, 0.1]\n")
+    bad.write_text("[camera]\nwidth = 320\nheight = 240\nfx = 300\n")  # no [laser]
     with pytest.raises(ConfigError, match=r"rig\.toml: bad rig definition"):
         load_profile(bad)
     good = tmp_path / "good.toml"
