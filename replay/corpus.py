@@ -47,6 +47,7 @@ paper values and are left out of their group's mu (counted in ``unscored``).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import math
@@ -63,6 +64,7 @@ from replay.annotations import load_annotations
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
 from replay.jsonable import jsonable
+from replay.run_folders import recording_stem
 from replay.scoring import effective_classes, mu, score_run
 
 log = logging.getLogger("replay.corpus")
@@ -71,6 +73,8 @@ SCHEMA = "replay.score/1"
 GROUP_BYS = ("speed", "clothing", "scenario")
 CLOTHING_WORDS = ("trousers", "skirt", "dress", "pants")
 RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
+#: The per-run table of a ``replay batch`` / ``replay protocol`` output folder.
+RESULTS_FILE = "results.parquet"
 #: Columns kept per frame for the report's plots.
 FRAME_COLUMNS = ("stamp_ns", "frame_class", "error_m", "odom_x_m", "odom_y_m", "truth_x_m",
                  "truth_y_m", "robot_x_m", "robot_y_m")
@@ -105,6 +109,8 @@ class CorpusScore:
     disagreements: list[dict[str, Any]]
     #: Per tracker, the per-frame columns of FRAME_COLUMNS over all runs (only when asked).
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+    #: Run folders reused for recordings instead of replaying them (same bytes and config).
+    reused: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return jsonable({"schema": SCHEMA, "group_by": self.group_by, "groups": self.groups,
@@ -136,11 +142,29 @@ def find_runs(path: Path) -> list[RunFolder]:
     path = Path(path)
     if not path.is_dir():
         return []
+    if (path / RESULTS_FILE).is_file() and not (path / "summary.json").is_file():
+        return _batch_folders(path)
     if (path / "summary.json").is_file() or any(path.glob("*.parquet")):
         return [_load_folder(path)]
-    folders = sorted({p.parent for p in path.rglob("*.parquet")}
+    batches = sorted(p.parent for p in path.rglob(RESULTS_FILE)
+                     if not (p.parent / "summary.json").is_file())
+    out = [run for b in batches for run in _batch_folders(b)]
+    seen = {run.path for run in out}
+    folders = sorted({p.parent for p in path.rglob("*.parquet") if p.name != RESULTS_FILE}
                      | {p.parent for p in path.rglob("summary.json")})
-    return [_load_folder(f) for f in folders]
+    return out + [_load_folder(f) for f in folders if f not in seen]
+
+
+def _batch_folders(root: Path) -> list[RunFolder]:
+    """The run folders of a ``replay batch`` or ``replay protocol`` output (its results.parquet)."""
+    from replay.batch import run_folders  # lazy: batch pulls in the executors
+
+    df = read_table(root / RESULTS_FILE)
+    missing = {"unit_dir", "tables"} - set(df.columns)
+    if missing:
+        raise OutputError(f"not a batch results table: missing column(s) {sorted(missing)}",
+                          path=root / RESULTS_FILE)
+    return [_load_folder(f) for f in run_folders(df, root) if f.is_dir()] if len(df) else []
 
 
 def is_recording(path: Path) -> bool:
@@ -156,18 +180,33 @@ def is_recording(path: Path) -> bool:
 
 def resolve_runs(paths: Sequence[Path], trackers: Sequence[str], *,
                  replay_cfg: ReplayConfig | None = None,
-                 runs_root: Path | None = None) -> list[RunFolder]:
-    """Run folders for ``paths``; a recording is replayed first (``replay.runner.run_replay``)."""
+                 runs_root: Path | None = None,
+                 reused: list[Path] | None = None) -> list[RunFolder]:
+    """Run folders for ``paths``; a recording is replayed first (``replay.runner.run_replay``)
+    unless its run folder already holds a whole run of the same bytes, config and trackers
+    (appended to ``reused``)."""
     out: list[RunFolder] = []
     for raw in paths:
         p = Path(raw)
         if not p.exists():
             raise OutputError("no such file or folder", path=p)
         if is_recording(p):
-            from replay.runner import run_replay  # lazy: the runner pulls in trackers and sinks
+            # lazy: the runner pulls in trackers and sinks
+            from replay.config import config_hash
+            from replay.manifest import recording_hash
+            from replay.run_folders import matching_run
+            from replay.runner import run_folder, run_replay
 
             cfg = replay_cfg or ReplayConfig()
-            result = run_replay(p, list(trackers) or ["alg1", "mil"], cfg, out_dir=runs_root)
+            names = list(trackers) or ["alg1", "mil"]
+            folder = run_folder(p, cfg, runs_root)
+            if matching_run(folder, sha256=recording_hash(p), config_sha256=config_hash(cfg),
+                            trackers=names):
+                if reused is not None:
+                    reused.append(folder)
+                out.append(_load_folder(folder))
+                continue
+            result = run_replay(p, names, cfg, out_dir=runs_root)
             out.append(_load_folder(Path(result.out_dir)))
             continue
         found = find_runs(p)
@@ -266,7 +305,8 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
         row: dict[str, Any] = {
             "recording": run.name, "run_dir": str(run.path),
             "recording_path": None if rec is None else str(rec), "tracker": tracker,
-            **group_keys(run.name, run.summary, speed),
+            "config_sha256": tracker_config_hash(run.summary, tracker),
+            **group_keys(recording_stem(run.name), run.summary, speed),
             "scored": s.scored, "source": s.source, "note": s.note, **s.paper,
             "end_s": (None if s.paper["end_stamp_ns"] is None
                       else (s.paper["end_stamp_ns"] - start_ns) / 1e9),
@@ -286,6 +326,42 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
             frames.insert(0, "recording", run.name)
         out.append((row, dis, frames))
     return out
+
+
+def tracker_config_hash(summary: Mapping[str, Any], tracker: str) -> str | None:
+    """SHA-256 of the tracker's config, the frames config and the seed a run was made with."""
+    entry = summary.get("trackers", {}).get(tracker, {})
+    man = summary.get("manifest", {})
+    if not isinstance(entry, Mapping) or "config" not in entry:
+        return None
+    frames = man.get("config", {}).get("frames") if isinstance(man, Mapping) else None
+    blob = json.dumps({"tracker": entry["config"], "frames": frames,
+                       "seed": man.get("seed") if isinstance(man, Mapping) else None},
+                      sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def split_configs(rows: Sequence[dict[str, Any]]) -> dict[str, list[str]]:
+    """Label the rows of a tracker run with several configs ``tracker@<hash8>``, in place, so
+    that they are never pooled; returns tracker -> the labels given."""
+    hashes: dict[str, set[str | None]] = {}
+    for r in rows:
+        hashes.setdefault(str(r["tracker"]), set()).add(r.get("config_sha256"))
+    split = {t: hs for t, hs in hashes.items() if len(hs) > 1}
+    labels: dict[str, list[str]] = {}
+    for r in rows:
+        t = str(r["tracker"])
+        if t in split:
+            h = r.get("config_sha256")
+            r["tracker_name"] = t
+            r["tracker"] = f"{t}@{h[:8] if h else 'unknown'}"
+            if r["tracker"] not in labels.setdefault(t, []):
+                labels[t].append(r["tracker"])
+    for t, labs in labels.items():
+        labs.sort()
+        log.warning("%s: runs made with %d different configs; scored apart as %s, never pooled",
+                    t, len(labs), ", ".join(labs))
+    return labels
 
 
 def aggregate(runs: Sequence[Mapping[str, Any]], group_by: str | None
@@ -329,10 +405,12 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
     """Score every run under ``paths`` (replaying recordings first) and group them."""
     if group_by is not None and group_by not in GROUP_BYS:
         raise ConfigError(f"unknown group {group_by!r} (known: {', '.join(GROUP_BYS)})")
-    folders = resolve_runs(paths, trackers, replay_cfg=replay_cfg, runs_root=runs_root)
+    reused: list[Path] = []
+    folders = resolve_runs(paths, trackers, replay_cfg=replay_cfg, runs_root=runs_root,
+                           reused=reused)
     rows: list[dict[str, Any]] = []
     dis: list[dict[str, Any]] = []
-    frames: dict[str, list[pd.DataFrame]] = {}
+    kept: list[tuple[dict[str, Any], pd.DataFrame]] = []
     for folder in folders:
         if progress is not None:
             progress(folder.name)
@@ -340,14 +418,19 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
             rows.append(row)
             dis.extend(d)
             if f is not None:
-                frames.setdefault(row["tracker"], []).append(f)
+                kept.append((row, f))
+    split_configs(rows)
+    frames: dict[str, list[pd.DataFrame]] = {}
+    for row, f in kept:
+        frames.setdefault(row["tracker"], []).append(f)
     if not rows:
         raise OutputError("no per-frame tables found" + (f" for {', '.join(trackers)}"
                                                          if trackers else ""),
                           path=", ".join(str(p) for p in paths))
     rows.sort(key=lambda r: (r["tracker"], r["recording"]))
     return CorpusScore(group_by, rows, aggregate(rows, group_by), dis,
-                       {t: pd.concat(v, ignore_index=True) for t, v in frames.items()})
+                       {t: pd.concat(v, ignore_index=True) for t, v in frames.items()},
+                       reused=[str(p) for p in reused])
 
 
 def ensure_run(recording: Path | None = None, trackers: Sequence[str] = ("alg1", "mil"), *,

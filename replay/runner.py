@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import itertools
 import logging
 import math
 import multiprocessing as mp
@@ -31,6 +32,7 @@ from replay.errors import ConfigError
 from replay.frames import RecordingMeta, open_frames
 from replay.manifest import recording_hash
 from replay.rig import Rig
+from replay.run_folders import check_folder, folder_name
 from replay.scoring import classify_frame, score_run
 from replay.sinks import RunMeta, ScoredStep, Sink
 from replay.stepping import Job, LocalSteps, StepSource, WorkerSteps
@@ -129,6 +131,12 @@ def _expected_frames(meta: RecordingMeta, start_s: float | None, end_s: float | 
     return max(0, math.ceil(meta.scan_count * max(0.0, hi - lo) / meta.duration_s))
 
 
+def _window_text(start_s: float | None, end_s: float | None) -> str:
+    lo = "start" if start_s is None else f"{start_s:g} s"
+    hi = "end" if end_s is None else f"{end_s:g} s"
+    return f"{lo} .. {hi}"
+
+
 def _stop_all(sources: Mapping[str, StepSource]) -> None:
     for src in sources.values():
         src.stop()
@@ -179,6 +187,13 @@ def run_replay(
     """
     path = Path(path)
     modules = _check_trackers(trackers, cfg, isolate)
+    hashed: list[str] = []
+
+    def sha256_of() -> str:  # hashed once, when first needed
+        if not hashed:
+            hashed.append(recording_hash(path))
+        return hashed[0]
+
     names = list(modules)
     root = DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)
     annotations = load_annotations(path)
@@ -186,7 +201,14 @@ def run_replay(
     with contextlib.ExitStack() as stack:
         fs = stack.enter_context(open_frames(path, cfg.frames, start_s=start_s, end_s=end_s))
         meta = fs.meta
-        run_dir = root / meta.name
+        run_dir = root / folder_name(path)
+        check_folder(run_dir, path, lambda: recording_sha256 or sha256_of())
+        past_end = start_s is not None and 0 < meta.duration_s <= start_s
+        frame_iter = iter(fs)
+        first = None if past_end else next(frame_iter, None)
+        if first is None:  # refused before anything is written: an earlier run stays as it was
+            raise ConfigError(f"no scan in the selection {_window_text(start_s, end_s)} of "
+                              f"{meta.duration_s:.1f} s recorded: nothing to replay", path=path)
         sources: dict[str, StepSource] = {}
         stack.callback(_stop_all, sources)
         if isolate:  # started first: their start-up overlaps the hashing below
@@ -201,7 +223,7 @@ def run_replay(
             for name in names:
                 sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name),
                                            cfg.seed)
-        sha256 = recording_sha256 or recording_hash(path)
+        sha256 = recording_sha256 or sha256_of()
         tables = {name: run_dir / f"{name}.parquet" for name in names}
         writers = {name: TableWriter(tables[name]) for name in names}
         run_meta = RunMeta(
@@ -223,7 +245,7 @@ def run_replay(
             with contextlib.ExitStack() as table_stack:
                 for w in writers.values():
                     table_stack.enter_context(w)
-                for frame in fs:
+                for frame in itertools.chain((first,), frame_iter):
                     scored = {name: score_step(frame, src.step_for(frame), meta.rig, radius)
                               for name, src in sources.items()}
                     for name, s in scored.items():
@@ -260,7 +282,5 @@ def run_replay(
 
 
 def run_folder(path: str | Path, cfg: ReplayConfig, out_dir: Path | None = None) -> Path:
-    """Where :func:`run_replay` will write for ``path``: ``<out_dir>/<recording name>/``."""
-    with open_frames(Path(path), cfg.frames) as fs:
-        name = fs.meta.name
-    return (DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)) / name
+    """Where :func:`run_replay` will write for ``path``: ``<out_dir>/<recording file name>/``."""
+    return (DEFAULT_OUT_ROOT if out_dir is None else Path(out_dir)) / folder_name(path)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import functools
+import json
 import logging
+import math
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
 
+from replay.config import Clock
 from replay.errors import ConfigError, ReplayError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -71,3 +74,54 @@ def topic_overrides(texts: list[str] | None) -> list[str]:
                               f"{', '.join(roles)}")
         out.append(f'frames.topics.{role}="{topic.strip()}"')
     return out
+
+
+RigOpt = Annotated[str | None, typer.Option(
+    "--rig", help="Rig profile name (tiago-webcam) or rig TOML file; replaces the sensor "
+    "geometry read from tf_static, tf and camera_info. Default: the recording's, the "
+    "tiago-webcam profile for what it lacks.", show_default=False)]
+ClockOpt = Annotated[Clock | None, typer.Option(
+    "--clock", help="Stamp frames by the scan's header stamp (header) or the log time (log). "
+    "Default: header (or frames.clock of --config).", show_default=False)]
+
+
+def frame_overrides(rig: str | None, clock: Clock | None) -> list[str]:
+    """``--rig`` and ``--clock`` as ``frames.rig`` / ``frames.clock`` config overrides."""
+    out = []
+    if rig is not None:
+        out.append(f"frames.rig={json.dumps(rig)}")
+    if clock is not None:
+        out.append(f"frames.clock={json.dumps(clock.value)}")
+    return out
+
+
+#: Seconds given on the command line stay below this (about 31 years): beyond any recording.
+MAX_SECONDS = 1e9
+
+
+def check_number(flag: str, value: float | None, *, lo: float | None = None,
+                 hi: float | None = None, lo_open: bool = False) -> None:
+    """ConfigError unless ``value`` (when given) is finite and within [lo, hi] (lo open)."""
+    if value is None:
+        return
+    bad = not math.isfinite(value)
+    if not bad and lo is not None:
+        bad = value <= lo if lo_open else value < lo
+    if not bad and hi is not None:
+        bad = value > hi
+    if bad:
+        limits = []
+        if lo is not None:
+            limits.append(f"{'>' if lo_open else '>='} {lo:g}")
+        if hi is not None:
+            limits.append(f"<= {hi:g}")
+        want = "".join(f" {' and '.join(limits)}" if limits else "")
+        raise ConfigError(f"{flag} {value:g}: expected a finite number{want}")
+
+
+def check_window(start: float | None, end: float | None) -> None:
+    """``--start`` / ``--end`` in seconds from the recording's start: finite, >= 0, ordered."""
+    check_number("--start", start, lo=0.0, hi=MAX_SECONDS)
+    check_number("--end", end, lo=0.0, hi=MAX_SECONDS, lo_open=True)
+    if start is not None and end is not None and end <= start:
+        raise ConfigError(f"--end {end:g} must be after --start {start:g}")

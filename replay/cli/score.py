@@ -1,7 +1,8 @@
 """``replay score`` and ``replay report``: the paper's mu per tracker and group, Table 1 reports.
 
-PATH may be a recording (replayed first into ``--runs-out``), a ``runs/`` tree or one
-``runs/<recording>/`` folder. The ``--json`` layout is documented in :mod:`replay.corpus`.
+PATH may be a recording (replayed first into ``--runs-out``, or its matching run folder there
+reused), a ``runs/`` tree, one ``runs/<recording>/`` folder, or a ``replay batch`` /
+``replay protocol`` output folder (its results.parquet). The ``--json`` layout is documented in :mod:`replay.corpus`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from replay.cli.common import handle_errors
+from replay.cli.common import ClockOpt, RigOpt, frame_overrides, handle_errors
 from replay.errors import ConfigError
 
 
@@ -27,7 +28,8 @@ class GroupBy(enum.StrEnum):
 
 
 PathsArg = Annotated[list[Path], typer.Argument(
-    help="Recordings, runs/ trees or runs/<recording>/ folders.", show_default=False)]
+    help="Recordings, runs/ trees, runs/<recording>/ folders, or batch and protocol output "
+    "folders.", show_default=False)]
 TrackerOpt = Annotated[list[str] | None, typer.Option(
     "--tracker", "-t", help="Only these trackers (repeatable). Default: every table found.",
     show_default=False)]
@@ -39,14 +41,21 @@ RunsOutOpt = Annotated[Path, typer.Option(
 
 
 def _corpus(paths: list[Path], tracker: list[str] | None, group_by: GroupBy | None,
-            config: Path | None, runs_out: Path, *, keep_frames: bool = False) -> Any:
+            config: Path | None, runs_out: Path, *, keep_frames: bool = False,
+            frame_sets: list[str] | None = None) -> Any:
     from replay.config import load_config
     from replay.corpus import score_corpus
 
-    cfg = load_config(config) if config is not None else None
-    return score_corpus(paths, list(tracker or ()), group_by=None if group_by is None
-                        else str(group_by), scoring=None if cfg is None else cfg.scoring,
-                        replay_cfg=cfg, runs_root=runs_out, keep_frames=keep_frames)
+    sets = frame_sets or []
+    cfg = load_config(config, sets) if config is not None or sets else None
+    corpus = score_corpus(paths, list(tracker or ()), group_by=None if group_by is None
+                          else str(group_by), scoring=None if config is None or cfg is None
+                          else cfg.scoring, replay_cfg=cfg, runs_root=runs_out,
+                          keep_frames=keep_frames)
+    for folder in corpus.reused:
+        typer.echo(f"reused {folder} (same recording bytes, config and trackers; delete it to "
+                   "replay again)", err=True)
+    return corpus
 
 
 def _num(v: Any, fmt: str = "{:.2f}") -> str:
@@ -80,22 +89,32 @@ def score(
         "--group-by", help="Group by speed, clothing or scenario.", show_default=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the score JSON.")] = False,
     as_csv: Annotated[bool, typer.Option(
-        "--csv", help="Print the per-group table as CSV (with --runs: the per-run rows).")] = False,
-    runs: Annotated[bool, typer.Option("--runs", help="With --csv: one row per run.")] = False,
+        "--csv", help="Print the per-group table as CSV (with --per-run: the per-run rows).")
+    ] = False,
+    per_run: Annotated[bool, typer.Option(
+        "--per-run", help="With --csv: one row per run instead of per group.")] = False,
     config: ConfigOpt = None,
     runs_out: RunsOutOpt = Path("runs"),
+    rig: RigOpt = None,
+    clock: ClockOpt = None,
 ) -> None:
-    """Score runs by the paper's protocol: mu = 0.5 (1 + sum l / sum L - N_f / N) per group."""
+    """Score runs by the paper's protocol: mu = 0.5 (1 + sum l / sum L - N_f / N) per group.
+
+    A recording is replayed into --runs-out first, unless its run folder there already holds a
+    whole run of the same bytes, config and trackers. Runs of one tracker made with different
+    configs are scored apart, as tracker@<config hash>.
+    """
     if as_json and as_csv:
         raise ConfigError("--json and --csv are alternatives: give one")
-    corpus = _corpus(paths, tracker, group_by, config, runs_out)
+    corpus = _corpus(paths, tracker, group_by, config, runs_out,
+                     frame_sets=frame_overrides(rig, clock))
     if as_json:
         typer.echo(corpus.to_json(), nl=False)
         return
     if as_csv:
         from replay.jsonable import jsonable
 
-        rows = corpus.runs if runs else _groups_rows(corpus)
+        rows = corpus.runs if per_run else _groups_rows(corpus)
         typer.echo(_to_csv(jsonable(rows)), nl=False)
         return
     console = Console(soft_wrap=True)
@@ -119,7 +138,7 @@ def score(
 @handle_errors
 def report(
     paths: PathsArg,
-    out: Annotated[Path, typer.Option("--out", help="Folder for the tables and plots.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the tables and plots.")],
     tracker: TrackerOpt = None,
     group_by: Annotated[GroupBy | None, typer.Option(
         "--group-by", help="Group runs by speed (default), clothing or scenario.")] = GroupBy.SPEED,
@@ -130,11 +149,14 @@ def report(
     seed: Annotated[int, typer.Option("--seed", help="Bootstrap seed.")] = 0,
     config: ConfigOpt = None,
     runs_out: RunsOutOpt = Path("runs"),
+    rig: RigOpt = None,
+    clock: ClockOpt = None,
 ) -> None:
     """Write a Table 1 style report (Markdown, CSV, score JSON, plots) into --out."""
     from replay.report import build_report, write_report
 
-    corpus = _corpus(paths, tracker, group_by, config, runs_out, keep_frames=True)
+    corpus = _corpus(paths, tracker, group_by, config, runs_out, keep_frames=True,
+                     frame_sets=frame_overrides(rig, clock))
     rep = build_report(corpus, paper_reference=paper_reference, n_boot=bootstrap, seed=seed)
     written = write_report(rep, out)
     typer.echo(rep.markdown())
