@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
+
+#: A one-element tuple repr as libraries format their errors: ``('Header could not be read',)``.
+_TUPLE_REPR = re.compile(r"""\((['"])(.*?)\1,\)""")
 
 
 class ReplayError(Exception):
@@ -46,3 +50,9 @@ class ScenarioError(ReplayError):
 
 class OutputError(ReplayError):
     """A run folder or output file is missing or unreadable."""
+
+
+def plain(err: BaseException) -> str:
+    """An exception's text for a one-line message: whitespace folded, no tuple reprs."""
+    text = " ".join(str(err).split()) or type(err).__name__
+    return _TUPLE_REPR.sub(lambda m: m.group(2), text)

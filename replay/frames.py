@@ -154,7 +154,7 @@ def find_roles(conns: Sequence[Conn], overrides: TopicsConfig, *, path: Path | N
         if pick is None and len(cands) > 1:
             listed = ", ".join("/" + c for c in cands)
             errors[role] = RoleError(f"ambiguous {role} topic: candidates {listed}; choose one "
-                                     f"with topics.{role}", path=path)
+                                     f"with --topic {role}=TOPIC", path=path)
         chosen[role] = topics[pick][0] if pick else None
     return RoleResult(Roles(**chosen), errors)
 

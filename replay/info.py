@@ -147,7 +147,8 @@ def _frame_pass(p: Path, cfg: FramesConfig, info: RecordingInfo) -> None:
             stats = stream.stats
             stopped = stream.source.stats.stopped
     except RoleError as err:
-        info.problems.append(err.reason)
+        if err.reason not in info.problems:  # find_roles already reported it
+            info.problems.append(err.reason)
         return
     info.frames = stats.frames
     if info.scan is not None:
@@ -170,7 +171,7 @@ def _frame_pass(p: Path, cfg: FramesConfig, info: RecordingInfo) -> None:
     if offset is not None and abs(offset) > CLOCK_OFFSET_LIMIT_S:
         info.problems.append(f"header stamps and log times differ by {offset:.2f} s (median); "
                              "consider --clock log")
-    if stopped:
+    if stopped and not any(p.startswith("truncated after") for p in info.problems):
         last = (stream.source.stats.last_log_ns or 0) - stream.source.start_ns
         info.problems.append(f"truncated after {last / NS:.1f} s "
                              f"({stream.source.stats.messages} messages): {stopped}")
@@ -205,4 +206,11 @@ def _role_problems(result: RoleResult, info: RecordingInfo) -> None:
         info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint, "
                              "where there is one")
     if roles.truth_target is None and roles.truth_others is None:
-        info.problems.append("no truth (no /ground_truth topics): runs are scored by annotations")
+        from replay.annotations import load_annotations, sidecar_path
+
+        p = Path(info.path)
+        n = len(load_annotations(p))
+        info.problems.append(
+            f"no truth (no /ground_truth topics): runs are scored by the {n} annotation(s) in "
+            f"{sidecar_path(p)}" if n else "no truth (no /ground_truth topics) and no "
+            "annotations: runs are unscored until some are added (replay annotate add)")

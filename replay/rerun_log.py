@@ -55,6 +55,8 @@ log = logging.getLogger("replay.rerun_log")
 APPLICATION_ID = "replay"
 TIMELINE_TIME = "ros_time"
 TIMELINE_FRAME = "frame"
+#: How long closing a stream to a spawned viewer may wait for it to take the data (s).
+VIEWER_FLUSH_TIMEOUT_S = 5.0
 
 RED = (230, 40, 40)
 BLUE = (40, 90, 240)
@@ -198,6 +200,12 @@ def _free_port(host: str) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+def _listening(host: str, port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(1.0)
+        return s.connect_ex((host, port)) == 0
 
 
 def _flat(prefix: str, data: Any, out: dict[str, Any]) -> None:
@@ -375,7 +383,12 @@ class RerunSink:
             sinks.append(rr.FileSink(self._tmp))
         if self.spawn:
             port = _free_port("127.0.0.1")
-            rr.spawn(port=port, connect=False)
+            # recording=: without it the SDK looks at the (never initialised) global stream,
+            # ignores the call, and the run then blocks forever streaming to nobody.
+            rr.spawn(port=port, connect=False, recording=self.rec)
+            if not _listening("127.0.0.1", port):
+                raise OutputError(f"the Rerun viewer did not start listening on port {port} "
+                                  "(is `rerun` on PATH? it comes with rerun-sdk)")
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
         if self.serve_web:
             sinks.append(rr.GrpcSink(self._start_web_server()))
@@ -427,6 +440,9 @@ class RerunSink:
     def stop(self) -> None:
         """Stop the web servers (if any) and release the stream."""
         if self.rec is not None:
+            if self.spawn:  # a viewer closed (or never listening) must not hang the run
+                with contextlib.suppress(Exception):
+                    self.rec.flush(timeout_sec=VIEWER_FLUSH_TIMEOUT_S)
             self.rec.disconnect()
             self.rec = None
         server, self._server = self._server, None

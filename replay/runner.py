@@ -47,6 +47,7 @@ log = logging.getLogger("replay.runner")
 DEFAULT_OUT_ROOT = Path("runs")
 
 Progress = Callable[[int, int | None], None]
+TrackerProgress = Callable[[Mapping[str, int], int | None], None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,6 +166,7 @@ def run_replay(
     progress: Progress | None = None,
     isolate: bool = True,
     recording_sha256: str | None = None,
+    tracker_progress: TrackerProgress | None = None,
 ) -> RunResult:
     """Replay ``path`` through ``trackers`` and write ``<out_dir>/<recording>/``.
 
@@ -181,6 +183,8 @@ def run_replay(
             only for callers that already give each (recording, tracker) a fresh process.
         recording_sha256: The recording's hash when the caller already has it (a batch hashes
             each recording once); computed from the files otherwise.
+        tracker_progress: Called as ``tracker_progress({tracker: steps_done}, frames_expected)``
+            after each frame (a tracker's worker may be a few frames ahead of the others).
 
     Raises:
         ReplayError: Bad input (recording, config, tracker name), also from a worker.
@@ -256,6 +260,9 @@ def run_replay(
                     frames += 1
                     if progress is not None:
                         progress(frames, max(expected, frames))
+                    if tracker_progress is not None:
+                        tracker_progress({n: getattr(src, "received", frames)
+                                          for n, src in sources.items()}, max(expected, frames))
                 for src in sources.values():
                     src.finish()
             log.debug("%d frames in %.2f s", frames, time.perf_counter() - t0)

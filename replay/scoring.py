@@ -395,7 +395,7 @@ def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
     table, cls, source, disagreements = _classes(df, cfg, tracker, annotations)
     if source == "none":
         return RunScore(False, "none", dict(_UNSCORED_PAPER), {},
-                        note="no truth and no annotations: unscored, left out of mu")
+                        note="no truth and no annotations")
     err = table["error_m"].to_numpy(dtype=float)
     stamps = table["stamp_ns"].to_numpy(dtype=np.int64)
     has_truth = "truth" in source

@@ -131,8 +131,10 @@ class LocalSteps:
         self.name = name
         self.tracker = new_tracker(name, module)
         reset(self.tracker, rig, config, seed)
+        self.received = 0  # steps made so far
 
     def step_for(self, frame: Frame) -> TrackStep:
+        self.received += 1
         return _check_step(self.name, frame, self.tracker.step(frame))
 
     def finish(self) -> None:
@@ -152,6 +154,7 @@ class WorkerSteps:
                                 name=f"replay-{job.tracker}")
         self.buffer: collections.deque[TrackStep] = collections.deque()
         self.done = False
+        self.received = 0  # steps the worker has sent so far (it may run a little ahead)
 
     def start(self) -> None:
         self.proc.start()
@@ -174,6 +177,7 @@ class WorkerSteps:
                                    f"{STALL_S:.0f} s")
         if kind == "steps":
             self.buffer.extend(payload)
+            self.received += len(payload)
         elif kind == "done":
             self.done = True
         elif kind == "error":

@@ -15,3 +15,12 @@ def real_dir() -> Path:
     if not REAL.is_dir():
         pytest.skip("../shared/recordings/real is not present")
     return REAL
+
+
+@pytest.fixture(autouse=True)
+def _replay_logs_reach_caplog():  # type: ignore[no-untyped-def]
+    """The CLI stops ``replay`` logs propagating to the root; caplog listens there."""
+    import logging
+
+    yield
+    logging.getLogger("replay").propagate = True

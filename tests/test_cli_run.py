@@ -38,7 +38,7 @@ def test_run_writes_the_run_folder(rec: Path, tmp_path: Path) -> None:
     assert summary["manifest"]["config"]["alg1"]["theta"] == 30.0
     assert "50 frames replayed" in out
     assert "alg1: tracking" in out
-    assert "paper: ended by" in out
+    assert "paper: mu " in out and "longest lock" in out and "(ended by " in out
     assert "rerun " not in out  # no Rerun output asked for
 
 
@@ -63,7 +63,7 @@ def test_default_rerun_file_and_the_command_that_opens_it(rec: Path, tmp_path: P
     rrd = tmp_path / "corridor" / "replay.rrd"
     assert rrd.is_file()
     assert rrd.stat().st_size > 0
-    assert f"rerun {rrd}" in out
+    assert f"rerun {rrd}" in out  # the venv's rerun, by its full path
 
 
 @pytest.mark.parametrize("args", [

@@ -38,8 +38,27 @@ class _OneLine(logging.Formatter):
         return f"{record.levelname.lower()}: {' '.join(record.getMessage().split())}"
 
 
+class _Once(logging.Filter):
+    """Drop a line already printed: a recording opened twice warns twice about one problem."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: set[str] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = f"{record.levelno}:{record.getMessage()}"
+        if text in self.seen:
+            return False
+        self.seen.add(text)
+        return True
+
+
 def setup_logging(verbose: bool = False) -> None:
-    """Warnings (skipped topics, truncated recordings) go to stderr as single lines."""
+    """Warnings (skipped topics, truncated recordings) go to stderr as single lines, once each.
+
+    The ``replay`` logger does not propagate, so a handler another library puts on the root
+    logger (Ray and Optuna do) cannot print each line a second time.
+    """
     logger = logging.getLogger("replay")
     logger.setLevel(logging.DEBUG if verbose else logging.INFO)
     for h in list(logger.handlers):
@@ -48,8 +67,10 @@ def setup_logging(verbose: bool = False) -> None:
     handler = logging.StreamHandler()
     handler.setFormatter(_OneLine())
     handler.setLevel(logging.DEBUG if verbose else logging.WARNING)
+    handler.addFilter(_Once())
     handler._replay_cli = True  # type: ignore[attr-defined]
     logger.addHandler(handler)
+    logger.propagate = False
 
 
 TOPIC_HELP = (

@@ -4,15 +4,31 @@ from __future__ import annotations
 
 import enum
 import shlex
+import sys
 import time
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
-from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
+from replay.cli.common import (
+    TOPIC_HELP,
+    ClockOpt,
+    RigOpt,
+    check_window,
+    frame_overrides,
+    handle_errors,
+    topic_overrides,
+)
 from replay.config import load_config
 from replay.errors import ConfigError
 
@@ -29,17 +45,20 @@ class Level(enum.StrEnum):
 
 
 class _Bar:
-    """A rich progress bar with frames per second on stderr; silent when stderr is no terminal."""
+    """A rich bar per tracker with frames per second and an ETA, on stderr; silent when stderr
+    is no terminal (a log file, a pipe, CI)."""
 
-    def __init__(self, label: str) -> None:
+    def __init__(self, label: str, trackers: list[str]) -> None:
         self.console = Console(stderr=True)
         self.progress = Progress(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[fps]:>6.1f} frames/s"), TimeElapsedColumn(),
+            TextColumn("ETA"), TimeRemainingColumn(),
             console=self.console, disable=not self.console.is_terminal,
         )
-        self.task = self.progress.add_task(label, total=None, fps=0.0)
-        self.t0 = time.perf_counter()
+        self.tasks = {t: self.progress.add_task(f"{label} {t}", total=None, fps=0.0)
+                      for t in trackers}
+        self.t0: float | None = None
 
     def __enter__(self) -> _Bar:
         self.progress.start()
@@ -48,12 +67,21 @@ class _Bar:
     def __exit__(self, *exc: object) -> None:
         self.progress.stop()
 
-    def __call__(self, done: int, total: int | None) -> None:
+    def __call__(self, done: dict[str, int] | Any, total: int | None) -> None:
         now = time.perf_counter()
-        if done <= 1:  # from the first frame on: worker start-up is not frame time
+        if self.t0 is None:  # from the first frame on: worker start-up is not frame time
             self.t0 = now
-        fps = (done - 1) / max(now - self.t0, 1e-9)
-        self.progress.update(self.task, completed=done, total=total, fps=fps)
+        for name, task in self.tasks.items():
+            n = int(done.get(name, 0))
+            fps = max(n - 1, 0) / max(now - self.t0, 1e-9)
+            self.progress.update(task, completed=n, total=max(total or 0, n) or None, fps=fps)
+
+
+def rerun_command(rrd: Path) -> str:
+    """A shell command that opens ``rrd``, working without the venv on PATH."""
+    exe = Path(sys.executable).with_name("rerun")
+    head = shlex.quote(str(exe)) if exe.is_file() else f"{shlex.quote(sys.executable)} -m rerun"
+    return f"{head} {shlex.quote(str(rrd))}"
 
 
 def _share(value: Any) -> str:
@@ -62,6 +90,23 @@ def _share(value: Any) -> str:
 
 def _metres(value: Any) -> str:
     return "-" if value is None else f"{float(value):.1f}"
+
+
+def _seconds(value: Any) -> str:
+    return "-" if value is None else f"{float(value):.1f} s"
+
+
+def _mu(paper: dict[str, Any]) -> str:
+    """One run's mu, paper Eq. 5 with N = 1: 0.5 (1 + l / L - fp)."""
+    l_m, big_l, fp = paper.get("l_m"), paper.get("L_m"), paper.get("fp")
+    if l_m is None or not big_l or fp is None:
+        return "-"
+    return f"{0.5 * (1.0 + float(l_m) / float(big_l) - float(fp)):.2f}"
+
+
+def unscored_text(note: Any) -> str:
+    """``unscored: <why>; left out of mu``."""
+    return f"unscored: {str(note or 'no truth and no annotations').strip()}; left out of mu"
 
 
 def summary_lines(summary: dict[str, Any]) -> list[str]:
@@ -73,12 +118,14 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
         st = entry.get("states", {})
         lines.append(f"{name}: " + ", ".join(f"{k} {st.get(k, 0)}" for k in STATES))
         if not entry.get("scored"):
-            lines.append(f"  unscored: {entry.get('note') or 'no truth and no annotations'}")
+            lines.append(f"  {unscored_text(entry.get('note'))}")
             continue
         paper, cont = entry["paper"], entry["continuous"]
-        lines.append(f"  paper: ended by {paper.get('ended_by')}, l/L "
+        lines.append(f"  paper: mu {_mu(paper)}, correct {_share(cont.get('share_correct'))}, "
+                     f"longest lock {_seconds(cont.get('longest_lock_s'))} "
+                     f"(ended by {paper.get('ended_by')}, l/L "
                      f"{_metres(paper.get('l_m'))}/{_metres(paper.get('L_m'))} m, "
-                     f"fp {paper.get('fp')}")
+                     f"fp {paper.get('fp')})")
         lines.append(f"  continuous: correct {_share(cont.get('share_correct'))}, "
                      f"FP {_share(cont.get('share_false_positive'))}, "
                      f"lost {_share(cont.get('share_lost'))}")
@@ -104,13 +151,19 @@ def run(
         show_default=False)] = None,
     topic: Annotated[list[str] | None, typer.Option(
         "--topic", help=TOPIC_HELP, show_default=False)] = None,
+    rig: RigOpt = None,
+    clock: ClockOpt = None,
     start: Annotated[float | None, typer.Option(
-        "--start", help="First second to replay, from the recording's start.")] = None,
+        "--start", help="First second to replay, from the recording's start. Default: 0.",
+        show_default=False)] = None,
     end: Annotated[float | None, typer.Option(
-        "--end", help="Last second to replay, from the recording's start.")] = None,
-    out: Annotated[Path, typer.Option("--out", help="Root folder of run folders.")] = Path("runs"),
+        "--end", help="Last second to replay, from the recording's start. Default: its end.",
+        show_default=False)] = None,
+    out: Annotated[Path, typer.Option(
+        "--out", "-o", help="Root folder of run folders: the run goes to OUT/<recording file "
+        "name>/.")] = Path("runs"),
     rrd: Annotated[Path | None, typer.Option(
-        "--rrd", help="Rerun file to write. Default: runs/<recording>/replay.rrd.",
+        "--rrd", help="Rerun file to write. Default: OUT/<recording file name>/replay.rrd.",
         show_default=False)] = None,
     spawn: Annotated[bool, typer.Option(
         "--spawn", help="Stream to a native Rerun viewer.")] = False,
@@ -131,9 +184,11 @@ def run(
         raise ConfigError("--rrd, --spawn and --serve-web are alternatives: give one")
     if log_level is Level.OFF and (rrd is not None or spawn or serve_web):
         raise ConfigError("--log-level off writes no Rerun output; drop --rrd/--spawn/--serve-web")
-    if start is not None and end is not None and end <= start:
-        raise ConfigError(f"--end {end} must be after --start {start}")
-    cfg = load_config(config, [*(overrides or ()), *topic_overrides(topic)])
+    check_window(start, end)
+    if web_port is not None and not 0 < web_port < 65536:
+        raise ConfigError(f"--web-port {web_port}: expected a port number 1..65535")
+    cfg = load_config(config, [*(overrides or ()), *topic_overrides(topic),
+                               *frame_overrides(rig, clock)])
     recording = path if path is not None else default_sample()
     trackers = list(tracker) if tracker else list(DEFAULT_TRACKERS)
 
@@ -150,15 +205,15 @@ def run(
                                annotations=load_annotations(recording))
         sinks.append(rerun_sink)
 
-    with _Bar(f"replay {Path(recording).name}") as bar:
+    with _Bar(Path(recording).name, list(dict.fromkeys(trackers))) as bar:
         result = run_replay(recording, trackers, cfg, out_dir=out, start_s=start, end_s=end,
-                            sinks=sinks, progress=bar)
+                            sinks=sinks, tracker_progress=bar)
     console = Console(soft_wrap=True, highlight=False)
     for line in summary_lines(result.summary):
         console.print(line, markup=False)
     console.print(f"outputs: {result.out_dir}", markup=False)
     if result.rrd_path is not None:
-        console.print(f"open in Rerun: rerun {shlex.quote(str(result.rrd_path))}", markup=False)
+        console.print(f"open in Rerun: {rerun_command(result.rrd_path)}", markup=False)
     if rerun_sink is not None and serve_web:
         console.print(f"web viewer: {rerun_sink.web_url} (Ctrl-C to stop)", markup=False)
         rerun_sink.serve_forever()

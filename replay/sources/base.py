@@ -16,7 +16,7 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from replay.errors import ReplayError, SourceError
+from replay.errors import ReplayError, SourceError, plain
 
 log = logging.getLogger("replay.sources")
 
@@ -93,7 +93,7 @@ def guarded(
 
 
 def _describe(err: BaseException) -> str:
-    text = " ".join(str(err).split()) or type(err).__name__
+    text = plain(err)
     return text if len(text) < 120 else text[:117] + "..."
 
 

@@ -33,6 +33,7 @@ from rosbags.rosbag1.reader import (
 )
 from rosbags.typesys import Stores
 
+from replay.errors import plain
 from replay.sources.base import NS, Conn, Source, log, normalize_msgtype
 
 
@@ -49,7 +50,7 @@ class RecoveringReader1(Reader1):
         try:
             super().open()
         except ReaderError as err:
-            text = str(err)
+            text = plain(err)
             if "index" not in text.lower():
                 raise
             self.recovered = text
