@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import json
+import platform
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -20,11 +22,20 @@ DEPENDENCIES = (
     "mcap-ros2-support",
     "rerun-sdk",
     "opencv-python-headless",
+    "opencv-python",
+    "opencv-contrib-python",
+    "opencv-contrib-python-headless",
+    "pybullet",
     "numpy",
     "pyarrow",
     "pandas",
     "typer",
 )
+#: Every manifest names these, ``null`` when not installed: the figures depend on them.
+REQUIRED = ("python", "opencv", "pybullet", "numpy", "rerun-sdk", "rosbags", "mcap", "pyarrow",
+            "pandas")
+#: Key of the manifest in a Parquet file's key-value metadata.
+PARQUET_KEY = b"replay.manifest"
 
 _CHUNK = 1 << 20
 
@@ -53,14 +64,39 @@ def recording_hash(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def dependency_versions() -> dict[str, str]:
-    out: dict[str, str] = {}
+def dependency_versions() -> dict[str, str | None]:
+    """Installed versions: python, ``opencv`` (whichever OpenCV wheel is installed) and the
+    packages of DEPENDENCIES; each of REQUIRED is present, ``None`` when not installed."""
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in DEPENDENCIES:
         try:
             out[name] = version(name)
         except PackageNotFoundError:
             continue
-    return out
+    out["opencv"] = next((out[n] for n in DEPENDENCIES if n.startswith("opencv") and n in out),
+                         None)
+    for name in REQUIRED:
+        out.setdefault(name, None)
+    return dict(sorted(out.items()))
+
+
+def parquet_metadata(man: dict[str, Any]) -> dict[bytes, bytes]:
+    """The manifest as Parquet key-value metadata, without ``created``: identical runs keep
+    byte-identical tables."""
+    from replay.jsonable import jsonable
+
+    stable = jsonable({k: v for k, v in man.items() if k != "created"})
+    return {PARQUET_KEY: json.dumps(stable, sort_keys=True, separators=(",", ":"),
+                                    default=str).encode()}
+
+
+def read_parquet_manifest(path: str | Path) -> dict[str, Any] | None:
+    """The manifest stored in a Parquet file's metadata, or None."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    raw = meta.get(PARQUET_KEY)
+    return None if raw is None else dict(json.loads(raw))
 
 
 def manifest(*, recording_sha256: str | None, config: Any, seed: int) -> dict[str, Any]:

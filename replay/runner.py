@@ -30,13 +30,13 @@ from replay.annotations import load_annotations
 from replay.config import ReplayConfig
 from replay.errors import ConfigError
 from replay.frames import RecordingMeta, open_frames
-from replay.manifest import recording_hash
+from replay.manifest import parquet_metadata, recording_hash
 from replay.rig import Rig
 from replay.run_folders import check_folder, folder_name
 from replay.scoring import classify_frame, score_run
 from replay.sinks import RunMeta, ScoredStep, Sink
 from replay.stepping import Job, LocalSteps, StepSource, WorkerSteps
-from replay.summary import build_summary, tracker_entry, write_summary
+from replay.summary import build_summary, run_manifest, tracker_entry, write_summary
 from replay.table import TableWriter
 from replay.trackers.base import TrackStep
 from replay.types import Frame
@@ -229,7 +229,8 @@ def run_replay(
                                            cfg.seed)
         sha256 = recording_sha256 or sha256_of()
         tables = {name: run_dir / f"{name}.parquet" for name in names}
-        writers = {name: TableWriter(tables[name]) for name in names}
+        table_meta = parquet_metadata(run_manifest(sha256, cfg, names, start_s, end_s))
+        writers = {name: TableWriter(tables[name], table_meta) for name in names}
         run_meta = RunMeta(
             recording_path=path, recording_name=meta.name, recording_sha256=sha256,
             recording_format=meta.format, rig=meta.rig, config=cfg, trackers=tuple(names),

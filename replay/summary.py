@@ -43,6 +43,16 @@ def tracker_entry(score: RunScore, config: Any, states: Mapping[str, int]) -> di
     }
 
 
+def run_manifest(sha256: str, cfg: ReplayConfig, trackers: Sequence[str],
+                 start_s: float | None = None, end_s: float | None = None) -> dict[str, Any]:
+    """A run's manifest: summary.json's ``manifest`` and (less ``created``) every table's."""
+    man = manifest(recording_sha256=sha256, config=cfg, seed=cfg.seed)
+    man["schema"] = SCHEMA
+    man["trackers"] = list(trackers)
+    man["window_s"] = {"start": start_s, "end": end_s}
+    return man
+
+
 def build_summary(
     *,
     recording: Path,
@@ -56,10 +66,7 @@ def build_summary(
     annotations: Sequence[AnnotationEvent] = (),
 ) -> dict[str, Any]:
     """The whole summary; ``trackers`` maps a name to its :func:`tracker_entry`."""
-    man = manifest(recording_sha256=sha256, config=cfg, seed=cfg.seed)
-    man["schema"] = SCHEMA
-    man["trackers"] = list(trackers)
-    man["window_s"] = {"start": window_s[0], "end": window_s[1]}
+    man = run_manifest(sha256, cfg, list(trackers), *window_s)
     if annotations:
         man["annotations"] = {"path": str(sidecar_path(recording)), "events": len(annotations)}
     return jsonable({

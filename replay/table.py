@@ -103,8 +103,9 @@ def row(frame: Frame, scored: ScoredStep) -> dict[str, Any]:
 class TableWriter:
     """Streams rows into ``path`` (a context manager); the file appears only on a clean exit."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, metadata: dict[bytes, bytes] | None = None) -> None:
         self.path = Path(path)
+        self.schema = SCHEMA.with_metadata(metadata) if metadata else SCHEMA
         self.rows = 0
         self._buffer: dict[str, list[Any]] = {name: [] for name in COLUMNS}
         self._stack = contextlib.ExitStack()
@@ -112,7 +113,7 @@ class TableWriter:
 
     def __enter__(self) -> TableWriter:
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".parquet.tmp"))
-        self._writer = pq.ParquetWriter(tmp, SCHEMA, compression="zstd")
+        self._writer = pq.ParquetWriter(tmp, self.schema, compression="zstd")
         self._stack.callback(self._writer.close)
         return self
 
@@ -127,7 +128,7 @@ class TableWriter:
         if self._writer is None or not self._buffer["frame"]:
             return
         arrays = [pa.array(self._buffer[name], type=tp) for name, tp in COLUMNS.items()]
-        self._writer.write_table(pa.Table.from_arrays(arrays, schema=SCHEMA),
+        self._writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema),
                                  row_group_size=ROW_GROUP_ROWS)
         for values in self._buffer.values():
             values.clear()

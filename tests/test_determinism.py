@@ -35,7 +35,7 @@ def runs(rec: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     result = CliRunner().invoke(app, ["run", str(rec), "-t", "mil", "--out", str(mil_root),
                                       "--log-level", "off"])
     assert result.exit_code == 0, result.output
-    out["mil_alone"] = mil_root / "walk"
+    out["mil_alone"] = mil_root / "walk.mcap"
     return out
 
 

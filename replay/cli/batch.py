@@ -20,7 +20,16 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from replay.cli.common import EXIT_BAD_INPUT, handle_errors
+from replay.cli.common import (
+    EXIT_BAD_INPUT,
+    MAX_SECONDS,
+    ClockOpt,
+    RigOpt,
+    check_number,
+    frame_overrides,
+    handle_errors,
+)
+from replay.extras import require
 from replay.errors import ConfigError
 
 DEFAULT_TRACKERS = ["alg1", "mil"]
@@ -51,10 +60,15 @@ def unit_progress(console: Console, label: str) -> Iterator[tuple[Any, Any]]:
         desc = f"{label} ({cached} cached)" if cached else label
         progress.reset(task, total=to_run, description=desc)
 
+    printed: set[str] = set()
+
     def on_outcome(outcome: Any) -> None:
         progress.advance(task)
-        if outcome.error:
-            progress.console.print(f"[red]error:[/] {outcome.error}", highlight=False)
+        # A bad recording fails every tracker's unit alike: its error is printed once, unwrapped.
+        if outcome.error and outcome.error not in printed:
+            printed.add(outcome.error)
+            progress.console.print(f"error: {outcome.error}", highlight=False, markup=False,
+                                   soft_wrap=True)
 
     with progress:
         yield on_start, on_outcome
@@ -112,6 +126,8 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option("--seed", help="Sweep: sampler and split seed.")] = 0,
         report: Annotated[bool, typer.Option(
             "--report/--no-report", help="Write the Table-1 report to DIR/report.")] = True,
+        rig: RigOpt = None,
+        clock: ClockOpt = None,
     ) -> None:
         """Run recordings x trackers on local processes or Ray, cached and resumable.
 
@@ -122,7 +138,10 @@ def register(app: typer.Typer) -> None:
         from replay.batch import run_batch
         from replay.config import load_config
 
-        cfg = load_config(config, set_ or [])
+        check_number("--holdout", holdout, lo=0.0, hi=0.9)
+        if sweep is not None:
+            require("optuna")
+        cfg = load_config(config, [*(set_ or []), *frame_overrides(rig, clock)])
         console = Console(stderr=True)
         executor = _executor(workers, ray)
         try:
@@ -136,7 +155,7 @@ def register(app: typer.Typer) -> None:
                                    on_outcome=on_outcome)
         finally:
             executor.close()
-        console.print(mu_table(result.results, f"{len(result.results)} runs on {executor.name}"))
+        Console().print(mu_table(result.results, f"{len(result.results)} runs on {executor.name}"))
         typer.echo(f"units: {result.computed} run, {result.cached} cached, "
                    f"{len(result.errors)} failed")
         typer.echo(f"results: {result.results_path}")
@@ -171,6 +190,8 @@ def register(app: typer.Typer) -> None:
         from replay.config import load_config
         from replay.protocol import run_protocol
 
+        check_number("--duration-s", duration_s, lo=0.0, lo_open=True, hi=MAX_SECONDS)
+        require("pybullet")
         cfg = load_config(config, set_ or [])
         console = Console(stderr=True)
         executor = _executor(workers, ray)

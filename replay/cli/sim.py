@@ -20,7 +20,8 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from replay.cli.common import handle_errors
+from replay.cli.common import MAX_SECONDS, check_number, handle_errors
+from replay.extras import require
 from replay.errors import ScenarioError
 from replay.sim.scenario import OutputFormat, Scenario, load_scenario
 
@@ -40,8 +41,8 @@ def register(app: typer.Typer) -> None:
     def sim_cmd(
         scenario: Annotated[Path | None, typer.Argument(help="A scenario TOML (docs/scenarios.md)."
                                                         )] = None,
-        out: Annotated[Path, typer.Option("--out", help="Folder for the recordings.")] = Path(
-            "recordings"),
+        out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the recordings.")
+                       ] = Path("recordings"),
         suite: Annotated[str | None, typer.Option(
             "--suite", help="paper (speed x clothing, --runs each) or hard (one per case).")
         ] = None,
@@ -57,10 +58,9 @@ def register(app: typer.Typer) -> None:
             "driving the robot in closed loop.")] = None,
     ) -> None:
         """Simulate scenarios in PyBullet and write recordings with ground truth."""
-        from replay.sim.record import simulate
-        from replay.sim.suites import Suite
-        from replay.sim.suites import suite as suite_scenarios
 
+        check_number("--duration-s", duration_s, lo=0.0, lo_open=True, hi=MAX_SECONDS)
+        require("pybullet")
         if (scenario is None) == (suite is None):
             raise ScenarioError("give either a SCENARIO.toml or --suite paper|hard")
         if fmt is not None and fmt not in {f.value for f in OutputFormat}:
@@ -68,6 +68,9 @@ def register(app: typer.Typer) -> None:
         if camera_hz is not None and camera_hz not in (10.0, 30.0):
             raise ScenarioError(f"--camera-hz must be 10 or 30, got {camera_hz:g}")
         if suite is not None:
+            from replay.sim.suites import Suite
+            from replay.sim.suites import suite as suite_scenarios
+
             if suite not in {s.value for s in Suite}:
                 raise ScenarioError(f"--suite {suite!r} is not one of paper, hard")
             scenarios = list(suite_scenarios(suite, runs=runs, seed=seed or 0))
@@ -79,6 +82,8 @@ def register(app: typer.Typer) -> None:
                 dataclasses.replace(base, seed=first + i, name=f"{base.name}_s{first + i:03d}")
                 for i in range(runs)]
         scenarios = [_override(sc, fmt, camera_hz, follow) for sc in scenarios]
+        from replay.sim.record import simulate
+
         console = Console(stderr=True)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("sim s"), RealTimeColumn(), TimeElapsedColumn(),
