@@ -11,6 +11,7 @@ import typer
 
 from replay import __version__
 from replay.cli.common import setup_logging
+from replay.cli.help import TidyGroup
 
 app = typer.Typer(
     name="replay",
@@ -18,6 +19,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=TidyGroup,
 )
 
 COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch")

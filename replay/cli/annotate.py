@@ -137,7 +137,7 @@ def suggest(
         "--dry-run", help="Print the candidates, write nothing.")] = False,
     force: ForceOpt = False,
 ) -> None:
-    """Propose ``candidate`` events (jumps, n5 = 1, rho spikes, trackers disagreeing)."""
+    """Propose candidate events (jumps, n5 = 1, rho spikes, trackers disagreeing)."""
     from replay.corpus import find_runs
     from replay.suggest import suggest_run
 

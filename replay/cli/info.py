@@ -10,8 +10,15 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
-from replay.config import Clock, ReplayConfig, apply_overrides
+from replay.cli.common import (
+    TOPIC_HELP,
+    ClockOpt,
+    RigOpt,
+    frame_overrides,
+    handle_errors,
+    topic_overrides,
+)
+from replay.config import ReplayConfig, apply_overrides
 from replay.info import RecordingInfo, recording_info
 
 
@@ -57,23 +64,18 @@ def register(app: typer.Typer) -> None:
     def info_cmd(
         path: Annotated[Path, typer.Argument(help="A .bag, .mcap, .db3 or ROS 2 bag folder.")],
         as_json: Annotated[bool, typer.Option("--json", help="Print the documented JSON.")] = False,
-        clock: Annotated[Clock, typer.Option("--clock", help="Stamp frames by header or log time."
-                                             )] = Clock.HEADER,
+        clock: ClockOpt = None,
         scan_topic: Annotated[str | None, typer.Option("--scan", help="Scan topic override.")
                               ] = None,
         image_topic: Annotated[str | None, typer.Option("--image", help="Image topic override.")
                                ] = None,
         topic: Annotated[list[str] | None, typer.Option("--topic", help=TOPIC_HELP)] = None,
-        rig: Annotated[str | None, typer.Option(
-            "--rig", help="Rig profile name or TOML file, used when tf_static/camera_info lack.")
-        ] = None,
+        rig: RigOpt = None,
     ) -> None:
         """Topics, roles, rates, skews, rig source and problems of a recording."""
         flags = [f"frames.topics.{role}={name!r}" for role, name in
                  (("scan", scan_topic), ("image", image_topic)) if name is not None]
-        sets = [*flags, *topic_overrides(topic), f"frames.clock={clock.value!r}"]
-        if rig is not None:
-            sets.append(f"frames.rig={rig!r}")
+        sets = [*flags, *topic_overrides(topic), *frame_overrides(rig, clock)]
         cfg = apply_overrides(ReplayConfig(), sets).frames
         info = recording_info(path, cfg)
         if as_json:
