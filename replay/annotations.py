@@ -19,7 +19,7 @@ beside it (for a folder ``bags/run1/`` that is ``bags/run1.annotations.json``; f
 timeline in Rerun, ``stamp_ns`` in the per-frame tables). ``t_end_ns`` is null for a point event.
 ``tracker`` ``"*"`` applies to every tracker.
 
-Safety: every change takes an exclusive ``fcntl.flock`` on ``R.annotations.json.lock``, reads
+Safety: every change takes an exclusive ``fcntl.flock`` on the sidecar's folder (no lock file), reads
 and validates the current file, applies the change, keeps the previous version as
 ``R.annotations.json.bak`` and writes the new one atomically (temp file, fsync, rename). So two
 concurrent writers lose no event, a file that fails validation is never overwritten (the change
@@ -34,6 +34,7 @@ import datetime as dt
 import enum
 import fcntl
 import json
+import os
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -199,14 +200,18 @@ def load_annotations(recording: Path) -> list[AnnotationEvent]:
 
 @contextlib.contextmanager
 def _locked(side: Path) -> Iterator[None]:
+    """An exclusive lock on the sidecar's folder: it serialises every change to the sidecars
+    there and leaves no lock file behind."""
     side.parent.mkdir(parents=True, exist_ok=True)
-    lock = side.with_name(side.name + ".lock")
-    with open(lock, "a+b") as fh:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+    fd = os.open(side.parent, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
         try:
             yield
         finally:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 def _update(recording: Path, change: Callable[[list[AnnotationEvent]], list[AnnotationEvent]], *,
@@ -299,7 +304,7 @@ def parse_time_ns(text: str, start_ns: int) -> int:
         if s.isdigit() and len(s) >= 16:
             return int(s)
         return start_ns + round(float(s) * 1e9)
-    except ValueError as err:
+    except (ValueError, OverflowError) as err:
         raise AnnotationError(f"bad time {text!r}: use seconds from the start or <int>ns") from err
 
 

@@ -11,6 +11,10 @@ Each finding becomes a ``candidate`` event (source ``auto``) over the frames whe
 * ``disagree``: two trackers' estimates are more than ``disagree_m`` (0.75 m) apart
   (tracker ``"*"``).
 
+Findings of one tracker less than ``merge_gap_s`` (1 s) apart are merged into one candidate (a
+run of single-frame jumps and spikes is one moment to review, not twenty), and the candidates are
+ranked: most flagged frames first, then most kinds of finding, then time.
+
 Ids are derived from the finding (tracker, reason, time), so suggesting twice adds nothing new.
 """
 
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +41,7 @@ class SuggestConfig:
     rho_z: float = 6.0
     rho_min_sigma: float = 0.05
     disagree_m: float = 0.75
+    merge_gap_s: float = 1.0
 
 
 def _xy(df: pd.DataFrame) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -120,4 +126,49 @@ def suggest_run(run_dir: Path, cfg: SuggestConfig = SuggestConfig()) -> list[Ann
             raise OutputError(f"missing column(s) {sorted(missing)}", path=runs[0].tables[t])
     out = [ev for t, df in tables.items() for ev in suggest_table(df, t, cfg)]
     out += suggest_disagreements(tables, cfg)
-    return sorted(out, key=lambda e: (e.t_ns, e.tracker, e.id))
+    return merge_and_rank(out, cfg.merge_gap_s)
+
+
+_FRAMES = re.compile(r"\((\d+) frame\(s\)\)$")
+
+
+def flagged_frames(ev: AnnotationEvent) -> int:
+    """How many frames a candidate flags (its note ends ``(N frame(s))``)."""
+    m = _FRAMES.search(ev.note)
+    return int(m.group(1)) if m else 1
+
+
+def _end(ev: AnnotationEvent) -> int:
+    return ev.t_end_ns if ev.t_end_ns is not None else ev.t_ns
+
+
+def _merged(group: list[AnnotationEvent]) -> AnnotationEvent:
+    if len(group) == 1:
+        return group[0]
+    tracker = group[0].tracker
+    t_ns, t_end = group[0].t_ns, max(_end(e) for e in group)
+    frames = sum(flagged_frames(e) for e in group)
+    whats = list(dict.fromkeys(_FRAMES.sub("", e.note).strip().removeprefix(f"{tracker}: ")
+                               for e in group))
+    digest = hashlib.sha1("|".join(e.id for e in group).encode()).hexdigest()[:11]
+    note = (f"{tracker}: {len(group)} findings over {(t_end - t_ns) / 1e9:.1f} s: "
+            f"{'; '.join(whats)} ({frames} frame(s))")
+    return AnnotationEvent(id=f"c{digest}", tracker=tracker, kind=Kind.CANDIDATE, t_ns=t_ns,
+                           t_end_ns=t_end, note=note, source="auto", created=group[0].created)
+
+
+def merge_and_rank(events: list[AnnotationEvent], gap_s: float) -> list[AnnotationEvent]:
+    """Merge each tracker's candidates less than ``gap_s`` apart, then rank (module docstring)."""
+    gap_ns = round(gap_s * 1e9)
+    merged: list[AnnotationEvent] = []
+    for _, evs in itertools.groupby(sorted(events, key=lambda e: (e.tracker, e.t_ns, e.id)),
+                                    key=lambda e: e.tracker):
+        group: list[AnnotationEvent] = []
+        for ev in evs:
+            if group and ev.t_ns - max(_end(e) for e in group) > gap_ns:
+                merged.append(_merged(group))
+                group = []
+            group.append(ev)
+        if group:
+            merged.append(_merged(group))
+    return sorted(merged, key=lambda e: (-flagged_frames(e), -e.note.count(";"), e.t_ns, e.id))

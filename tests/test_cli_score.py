@@ -102,7 +102,7 @@ def test_scoring_uses_annotations_and_lists_disagreements(runner: CliRunner, rec
     from runs_synth import T0_NS
 
     rec = tmp_path / "walk2"
-    write_recording(rec, SynthSpec(duration_s=1.0, images=False))
+    write_recording(rec, SynthSpec(duration_s=4.0, images=False))  # the events lie inside it
     runs = tmp_path / "runs"
     write_run(runs, "walk2", {"mil": make_table(100, truth=False),
                               "alg1": make_table(100, fp=[60])}, recording=rec)

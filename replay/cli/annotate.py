@@ -29,7 +29,7 @@ from replay.annotations import (
     sidecar_path,
 )
 from replay.cli.common import handle_errors
-from replay.errors import ConfigError, OutputError
+from replay.errors import ConfigError, OutputError, ReplayError
 
 annotate_app = typer.Typer(help="Add, list, remove and suggest annotations of a recording.",
                            no_args_is_help=True)
@@ -41,14 +41,47 @@ ConfigOpt = Annotated[Path | None, typer.Option(
     "--config", help="TOML config (topics) for opening the recording.", show_default=False)]
 
 
-def recording_start_ns(recording: Path, config: Path | None = None) -> int:
-    """The recording's first-message time: ``open_frames(...).meta.start_ns``."""
+def recording_span_ns(recording: Path, config: Path | None = None) -> tuple[int, int]:
+    """The recording's first and last message times: ``open_frames(...).meta``."""
     from replay.config import load_config
     from replay.frames import open_frames
 
     cfg = load_config(config)
     with open_frames(recording, cfg.frames) as stream:
-        return int(stream.meta.start_ns)
+        return int(stream.meta.start_ns), int(stream.meta.end_ns)
+
+
+def recording_start_ns(recording: Path, config: Path | None = None) -> int:
+    """The recording's first-message time: ``open_frames(...).meta.start_ns``."""
+    return recording_span_ns(recording, config)[0]
+
+
+#: Absolute times may stray this far outside the recording's log-time span (header stamps).
+ABSOLUTE_SLACK_NS = 1_000_000_000
+
+
+def check_tracker(name: str) -> None:
+    """ConfigError unless ``name`` is ``*``, a registered tracker or a ``module:Class`` one."""
+    import replay.trackers as trackers
+
+    if name == "*" or ":" in name or name in trackers.names():
+        return
+    raise ConfigError(f"--tracker {name!r}: unknown tracker (known: "
+                      f"{', '.join(trackers.names())}, or * for every tracker)")
+
+
+def check_times(at: str, t_ns: int, t_end: int | None, span: tuple[int, int],
+                absolute: bool) -> None:
+    """ConfigError when an event lies outside the recording (or ends before it starts)."""
+    start, end = span
+    slack = ABSOLUTE_SLACK_NS if absolute else 0
+    for flag, t in (("--at", t_ns), ("--until", t_end)):
+        if t is not None and not start - slack <= t <= end + slack:
+            shown = f"{t}ns" if absolute else f"{(t - start) / 1e9:g} s"
+            raise ConfigError(f"{flag} {shown} is outside the recording (0 .. "
+                              f"{(end - start) / 1e9:.3f} s)")
+    if t_end is not None and t_end < t_ns:
+        raise ConfigError(f"--until must not be before --at {at}")
 
 
 def _row(ev: AnnotationEvent, start_ns: int | None) -> list[str]:
@@ -83,10 +116,21 @@ def add(
     config: ConfigOpt = None,
 ) -> None:
     """Add one event (a moment, or a span with --until)."""
+    check_tracker(tracker)
     relative = not all(is_absolute_time(t) for t in (at, until) if t is not None)
-    start_ns = recording_start_ns(path, config) if relative else 0
+    span: tuple[int, int] | None
+    if relative:
+        span = recording_span_ns(path, config)
+    else:  # absolute times need only the recording's bytes; its span is checked when readable
+        try:
+            span = recording_span_ns(path, config)
+        except ReplayError:
+            span = None
+    start_ns = span[0] if relative and span is not None else 0
     t_ns = parse_time_ns(at, start_ns)
     t_end = None if until is None else parse_time_ns(until, start_ns)
+    if span is not None:
+        check_times(at, t_ns, t_end, span, absolute=not relative)
     ev = new_event(tracker, kind, t_ns, t_end, note=note, source="cli")
     add_annotations(path, [ev], force=force)
     when = f"{(t_ns - start_ns) / 1e9:.3f} s" if relative else f"{t_ns}ns"
@@ -136,12 +180,24 @@ def suggest(
     dry_run: Annotated[bool, typer.Option(
         "--dry-run", help="Print the candidates, write nothing.")] = False,
     force: ForceOpt = False,
+    gap_s: Annotated[float, typer.Option(
+        "--gap-s", help="Merge a tracker's findings less than this many seconds apart.")] = 1.0,
+    top: Annotated[int, typer.Option(
+        "--top", min=0, help="Keep only the best-ranked N candidates (0: all).")] = 0,
 ) -> None:
-    """Propose candidate events (jumps, n5 = 1, rho spikes, trackers disagreeing)."""
-    from replay.corpus import find_runs
-    from replay.suggest import suggest_run
+    """Propose candidate events (jumps, n5 = 1, rho spikes, trackers disagreeing).
 
-    candidates = suggest_run(run_dir)
+    A tracker's findings less than --gap-s apart become one candidate; candidates are listed
+    best first: most flagged frames, then most kinds of finding, then time.
+    """
+    from replay.cli.common import MAX_SECONDS, check_number
+    from replay.corpus import find_runs
+    from replay.suggest import SuggestConfig, suggest_run
+
+    check_number("--gap-s", gap_s, lo=0.0, hi=MAX_SECONDS)
+    candidates = suggest_run(run_dir, SuggestConfig(merge_gap_s=gap_s))
+    if top:
+        candidates = candidates[:top]
     runs = find_runs(run_dir)
     if recording is None:
         recording = runs[0].recording_path if runs else None
