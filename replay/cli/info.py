@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from replay.cli.common import (
+    EXIT_BAD_INPUT,
     TOPIC_HELP,
     ClockOpt,
     RigOpt,
@@ -72,7 +73,11 @@ def register(app: typer.Typer) -> None:
         topic: Annotated[list[str] | None, typer.Option("--topic", help=TOPIC_HELP)] = None,
         rig: RigOpt = None,
     ) -> None:
-        """Topics, roles, rates, skews, rig source and problems of a recording."""
+        """Topics, roles, rates, skews, rig source and problems of a recording.
+
+        Exits 0 when the recording can be replayed; 2, after the same report, when it holds no
+        usable scan topic (none, ambiguous, or a --topic scan=... that does not fit).
+        """
         flags = [f"frames.topics.{role}={name!r}" for role, name in
                  (("scan", scan_topic), ("image", image_topic)) if name is not None]
         sets = [*flags, *topic_overrides(topic), *frame_overrides(rig, clock)]
@@ -82,3 +87,5 @@ def register(app: typer.Typer) -> None:
             typer.echo(json.dumps(info.to_dict(), indent=2, allow_nan=False, default=str))
         else:
             print_info(info, Console(soft_wrap=False, width=max(Console().width, 120)))
+        if info.scan is None:  # reported in full, but nothing here can be replayed
+            raise typer.Exit(EXIT_BAD_INPUT)
