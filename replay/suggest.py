@@ -165,7 +165,7 @@ def merge_and_rank(events: list[AnnotationEvent], gap_s: float) -> list[Annotati
                                     key=lambda e: e.tracker):
         group: list[AnnotationEvent] = []
         for ev in evs:
-            if group and ev.t_ns - max(_end(e) for e in group) > gap_ns:
+            if group and ev.t_ns - max(_end(e) for e in group) >= gap_ns:
                 merged.append(_merged(group))
                 group = []
             group.append(ev)
