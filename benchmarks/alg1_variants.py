@@ -9,7 +9,7 @@ the frames it rejected, to show which term breaks.
 
 Variants: ``all`` (the paper's literal defaults), ``common`` (n0 over common columns), ``@30``
 (initial sector 30 deg, the camera's half field of view), ``+l67`` (lambda_6 = lambda_7 = 15),
-``mil`` (the baseline). Each (recording, variant) runs in its own fresh process, because
+``+s2`` (histogram stride 2), ``mil`` (the baseline, ``mil@30`` with the 30 deg sector). Each (recording, variant) runs in its own fresh process, because
 OpenCV's MIL draws from a process-wide random state (DESIGN 6).
 """
 
@@ -36,13 +36,18 @@ from replay.types import Frame
 
 def config(variant: str) -> tuple[str, Any]:
     """The tracker name and config of a variant like ``common@30+l67``."""
-    base, _, extra = variant.partition("+")
+    base, *extras = variant.split("+")
     name, _, sector = base.partition("@")
     init = InitConfig(init_sector_deg=float(sector or 60.0))
     if name == "mil":
         return "mil", MilConfig(init=init)
-    weights = {"lambda_6": 15.0, "lambda_7": 15.0} if extra == "l67" else {}
-    return "alg1", Alg1Config(n0_columns=N0Columns(name), init=init, **weights)  # type: ignore[arg-type]
+    options: dict[str, Any] = {}
+    if "l67" in extras:
+        options.update(lambda_6=15.0, lambda_7=15.0)
+    for e in extras:
+        if e.startswith("s") and e[1:].isdigit():  # histogram stride, e.g. +s2
+            options["hist_stride_px"] = int(e[1:])
+    return "alg1", Alg1Config(n0_columns=N0Columns(name), init=init, **options)
 
 
 def truth_px(frame: Frame, tracker: Alg1Tracker, rig: Any) -> np.ndarray | None:

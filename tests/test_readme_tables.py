@@ -1,0 +1,44 @@
+"""benchmarks/readme_tables.py: marked README blocks are found, diffed and replaced exactly."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import readme_tables as rt  # noqa: E402
+
+TEXT = "intro\n\n<!-- table:demo -->\n| a |\n|---|\n| 1 |\n<!-- /table:demo -->\n\nafter\n"
+
+
+def test_blocks_round_trip() -> None:
+    assert rt.current(TEXT, "demo") == "| a |\n|---|\n| 1 |"
+    assert rt.diff(TEXT, "demo", "| a |\n|---|\n| 1 |\n") == ""
+    d = rt.diff(TEXT, "demo", "| a |\n|---|\n| 2 |")
+    assert "-| 1 |" in d and "+| 2 |" in d
+    new = rt.replace(TEXT, "demo", "| a |\n|---|\n| 2 |")
+    assert new == TEXT.replace("| 1 |", "| 2 |")
+    with pytest.raises(ValueError, match="no <!-- table:other -->"):
+        rt.current(TEXT, "other")
+
+
+def test_readme_marks_every_table() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in rt.TABLES:
+        assert rt.current(text, name).startswith("| ")
+    assert "mil (30 deg)" in rt.current(text, "variants")
+
+
+def test_diff_and_write_through_main(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(TEXT)
+    monkeypatch.setattr(rt, "TABLES", {"demo": lambda work: "| a |\n|---|\n| 3 |"})
+    assert rt.main(["--diff", "--readme", str(readme)]) == 1
+    assert readme.read_text() == TEXT
+    assert rt.main(["--write", "--readme", str(readme)]) == 0
+    assert "| 3 |" in readme.read_text()
+    assert rt.main(["--diff", "--readme", str(readme)]) == 0
