@@ -9,8 +9,9 @@ the frames it rejected, to show which term breaks.
 
 Variants: ``all`` (the paper's literal defaults), ``common`` (n0 over common columns), ``@30``
 (initial sector 30 deg, the camera's half field of view), ``+l67`` (lambda_6 = lambda_7 = 15),
-``+s2`` (histogram stride 2), ``mil`` (the baseline, ``mil@30`` with the 30 deg sector). Each (recording, variant) runs in its own fresh process, because
-OpenCV's MIL draws from a process-wide random state (DESIGN 6).
+``+s2`` (histogram stride 2), ``mil`` (the baseline, ``mil@30`` with the 30 deg sector). Each
+(recording, variant) runs in its own fresh process, because OpenCV's MIL draws from a
+process-wide random state (DESIGN 6).
 """
 
 from __future__ import annotations

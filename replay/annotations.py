@@ -19,8 +19,8 @@ beside it (for a folder ``bags/run1/`` that is ``bags/run1.annotations.json``; f
 timeline in Rerun, ``stamp_ns`` in the per-frame tables). ``t_end_ns`` is null for a point event.
 ``tracker`` ``"*"`` applies to every tracker.
 
-Safety: every change takes an exclusive ``fcntl.flock`` on the sidecar's folder (no lock file), reads
-and validates the current file, applies the change, keeps the previous version as
+Safety: every change takes an exclusive ``fcntl.flock`` on the sidecar's folder (no lock file),
+reads and validates the current file, applies the change, keeps the previous version as
 ``R.annotations.json.bak`` and writes the new one atomically (temp file, fsync, rename). So two
 concurrent writers lose no event, a file that fails validation is never overwritten (the change
 is refused with AnnotationError), and a sidecar whose recording hash differs from the recording's

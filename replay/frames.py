@@ -240,7 +240,7 @@ def build_rig(cfg: FramesConfig, *, static_edges: Sequence[decode.TfEdge],
             log.warning("%s: tf names the %s frame %s but gives no fixed transform from %s to it; "
                         "using the %s mount of %s (pass --rig to choose)", path or "recording",
                         what, frame, base, what, profile.source)
-    parts = [name for name in ("tf_static", "tf") if name in (laser_from, cam_from)]
+    parts: list[str] = [n for n in ("tf_static", "tf") if n in (laser_from, cam_from)]
     if camera is not None:
         parts.append("camera_info")
     if laser_tf is None or cam_tf is None or camera is None:

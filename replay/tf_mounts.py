@@ -10,6 +10,7 @@ are left out, as is anything touching ``odom`` or ``map``.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+
 import numpy as np
 
 from replay.decode import TfEdge

@@ -33,7 +33,8 @@ def rec(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_add_refuses(rec: Path, args: list[str], why: str) -> None:
     res = CliRunner().invoke(app, ["annotate", "add", str(rec), *args])
     assert res.exit_code == 2
-    assert why in res.output and len(res.output.strip().splitlines()) == 1
+    assert why in res.output
+    assert len(res.output.strip().splitlines()) == 1
     assert load_annotations(rec) == []
 
 
@@ -67,4 +68,5 @@ def test_suggest_run_is_ranked_and_stable(rec: Path, tmp_path: Path) -> None:
                                              "mil": make_table(40)}, recording=rec)
     first = suggest_run(run)
     assert [e.id for e in first] == [e.id for e in suggest_run(run)]
-    assert len(first) == 1 and flagged_frames(first[0]) == 2
+    assert len(first) == 1
+    assert flagged_frames(first[0]) == 2

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import click
 import pytest
 import typer
+from typer import _click as click
 from typer.testing import CliRunner
 
 from replay.cli import app
@@ -65,13 +65,16 @@ def test_out_options_take_dash_o_and_frame_readers_take_rig_and_clock(cmd: list[
         assert "-o" in out.opts
         assert out.required or out.show_default is not False
     if cmd[0] in ("run", "score", "report", "batch", "info"):
-        assert _option(cmd, "--rig") is not None and _option(cmd, "--clock") is not None
+        assert _option(cmd, "--rig") is not None
+        assert _option(cmd, "--clock") is not None
 
 
 def test_score_per_run_is_a_flag_and_runs_means_a_number_elsewhere() -> None:
     assert _option(["score"], "--runs") is None
     per_run = _option(["score"], "--per-run")
-    assert per_run is not None and per_run.is_flag
+    assert per_run is not None
+    assert per_run.is_flag
     for cmd in (["sim"], ["protocol"]):
         runs = _option(cmd, "--runs")
-        assert runs is not None and not runs.is_flag
+        assert runs is not None
+        assert not runs.is_flag

@@ -42,7 +42,8 @@ def test_run_numbers(rec: Path, tmp_path: Path, args: list[str]) -> None:
                                    *args])
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: --"), res.output
+    assert len(lines) == 1, res.output
+    assert lines[0].startswith("error: --"), res.output
     assert "index-sized" not in res.output
     assert not any(tmp_path.iterdir())
 
@@ -56,7 +57,8 @@ def test_other_commands(tmp_path: Path, cmd: list[str]) -> None:
     res = CliRunner().invoke(app, [*args, "-o", str(tmp_path / "out")])
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: --"), res.output
+    assert len(lines) == 1, res.output
+    assert lines[0].startswith("error: --"), res.output
     assert not (tmp_path / "out").exists()
 
 
@@ -69,4 +71,5 @@ def test_other_commands(tmp_path: Path, cmd: list[str]) -> None:
 def test_integer_ranges_are_usage_errors(tmp_path: Path, cmd: list[str]) -> None:
     res = CliRunner().invoke(app, [*cmd, "-o", str(tmp_path / "out")])
     assert res.exit_code == 2, res.output
-    assert "Traceback" not in res.output and "ValueError" not in res.output
+    assert "Traceback" not in res.output
+    assert "ValueError" not in res.output

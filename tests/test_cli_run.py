@@ -38,7 +38,9 @@ def test_run_writes_the_run_folder(rec: Path, tmp_path: Path) -> None:
     assert summary["manifest"]["config"]["alg1"]["theta"] == 30.0
     assert "50 frames replayed" in out
     assert "alg1: tracking" in out
-    assert "paper: mu " in out and "longest lock" in out and "(ended by " in out
+    assert "paper: mu " in out
+    assert "longest lock" in out
+    assert "(ended by " in out
     assert "rerun " not in out  # no Rerun output asked for
 
 

@@ -65,7 +65,8 @@ def test_score_table_and_csv(runner: CliRunner, corpus: Path) -> None:
     lines = res.stdout.splitlines()
     assert lines[0].startswith("tracker,group,N,N_f,sum_l_m,sum_L_m,mu")
     assert any(line.startswith("mil,trousers,8,8,") for line in lines)
-    res = runner.invoke(app, ["score", str(corpus / "paper_trousers_v0.5_s000"), "--csv", "--per-run"])
+    res = runner.invoke(app, ["score", str(corpus / "paper_trousers_v0.5_s000"), "--csv",
+                              "--per-run"])
     assert res.exit_code == 0, res.output
     assert len(res.stdout.splitlines()) == 3  # header + alg1 + mil
 

@@ -30,7 +30,8 @@ def test_sim_without_pybullet(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -
     res = CliRunner().invoke(app, ["sim", "--suite", "paper", "-o", str(tmp_path)])
     assert res.exit_code == 2
     line = _one_error_line(res.output)
-    assert "pybullet" in line and "replay[sim]" in line
+    assert "pybullet" in line
+    assert "replay[sim]" in line
     assert not any(tmp_path.iterdir())
 
 
@@ -42,7 +43,8 @@ def test_sweep_without_optuna(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -
                                    "-o", str(tmp_path / "out")])
     assert res.exit_code == 2
     line = _one_error_line(res.output)
-    assert "optuna" in line and "replay[cluster]" in line
+    assert "optuna" in line
+    assert "replay[cluster]" in line
 
 
 def test_ray_without_ray(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

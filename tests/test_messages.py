@@ -83,7 +83,8 @@ def test_verbose_lines_once_even_with_a_root_handler(recs: dict[str, Path],
         logging.getLogger().removeHandler(handler)
     assert res.exit_code == 0, res.output
     debug = [ln for ln in res.stderr.splitlines() if ln.startswith("debug:")]
-    assert debug and len(debug) == len(set(debug))
+    assert debug
+    assert len(debug) == len(set(debug))
     assert "frames in" not in root_out.getvalue()
 
 
@@ -96,4 +97,5 @@ def test_batch_error_once_on_one_line(recs: dict[str, Path], tmp_path: Path) -> 
     assert res.exit_code == 2
     errors = [ln for ln in res.stderr.splitlines() if "bad.bag" in ln]
     assert len(errors) == 1, res.stderr
-    assert errors[0].startswith("error: ") and "not a recording" in errors[0]
+    assert errors[0].startswith("error: ")
+    assert "not a recording" in errors[0]

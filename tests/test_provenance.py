@@ -36,7 +36,8 @@ def test_versions_named_in_every_manifest(two_runs: tuple[Path, Path]) -> None:
     import numpy
 
     assert deps["numpy"] == numpy.__version__
-    assert deps["opencv"] is not None and cv2.__version__.startswith(deps["opencv"][:3])
+    assert deps["opencv"] is not None
+    assert cv2.__version__.startswith(deps["opencv"][:3])
     assert deps["python"].count(".") == 2
     assert set(REQUIRED) <= set(dependency_versions())
 

@@ -19,7 +19,8 @@ def test_blocks_round_trip() -> None:
     assert rt.current(TEXT, "demo") == "| a |\n|---|\n| 1 |"
     assert rt.diff(TEXT, "demo", "| a |\n|---|\n| 1 |\n") == ""
     d = rt.diff(TEXT, "demo", "| a |\n|---|\n| 2 |")
-    assert "-| 1 |" in d and "+| 2 |" in d
+    assert "-| 1 |" in d
+    assert "+| 2 |" in d
     new = rt.replace(TEXT, "demo", "| a |\n|---|\n| 2 |")
     assert new == TEXT.replace("| 1 |", "| 2 |")
     with pytest.raises(ValueError, match="no <!-- table:other -->"):

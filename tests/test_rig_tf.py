@@ -53,9 +53,10 @@ def test_laser_mount_comes_from_tf_when_static_there(tmp_path: Path) -> None:
 
 def test_moving_mount_is_not_taken_and_the_profile_is_named(
         tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.WARNING, logger="replay"):
-        with open_frames(laser_on_tf(tmp_path / "moving.mcap", moving=True), FramesConfig()) as fs:
-            rig = fs.meta.rig
+    moving = laser_on_tf(tmp_path / "moving.mcap", moving=True)
+    with caplog.at_level(logging.WARNING, logger="replay"), open_frames(moving,
+                                                                          FramesConfig()) as fs:
+        rig = fs.meta.rig
     assert rig.source == "profile:tiago-webcam"
     np.testing.assert_allclose(rig.laser_in_base.translation, [0.202, 0.0, 0.10])
     warned = [r.getMessage() for r in caplog.records if "laser frame laser" in r.getMessage()]
@@ -65,10 +66,10 @@ def test_moving_mount_is_not_taken_and_the_profile_is_named(
 
 def test_explicit_rig_wins_without_warning(tmp_path: Path,
                                            caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.WARNING, logger="replay"):
-        with open_frames(laser_on_tf(tmp_path / "m.mcap", moving=True),
-                         FramesConfig(rig="tiago-webcam")) as fs:
-            assert fs.meta.rig.source == "profile:tiago-webcam"
+    rec = laser_on_tf(tmp_path / "m.mcap", moving=True)
+    with caplog.at_level(logging.WARNING, logger="replay"), open_frames(
+            rec, FramesConfig(rig="tiago-webcam")) as fs:
+        assert fs.meta.rig.source == "profile:tiago-webcam"
     assert not caplog.records
 
 

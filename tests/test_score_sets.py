@@ -31,20 +31,24 @@ def test_runs_of_two_configs_are_scored_apart(tmp_path: Path,
     _set_config(a, "mil", {"theta": 30.0})
     _set_config(b, "mil", {"theta": 30.0})
     pooled = score_corpus([runs])
-    assert list(pooled.groups) == ["mil"] and pooled.groups["mil"]["all"]["N"] == 2
+    assert list(pooled.groups) == ["mil"]
+    assert pooled.groups["mil"]["all"]["N"] == 2
     _set_config(b, "mil", {"theta": 40.0})
     with caplog.at_level("WARNING", logger="replay"):
         split = score_corpus([runs])
     ha = tracker_config_hash(json.loads((a / "summary.json").read_text()), "mil")
     hb = tracker_config_hash(json.loads((b / "summary.json").read_text()), "mil")
-    assert ha and hb and ha != hb
+    assert ha
+    assert hb
+    assert ha != hb
     assert sorted(split.groups) == sorted([f"mil@{ha[:8]}", f"mil@{hb[:8]}"])
     assert all(g["all"]["N"] == 1 for g in split.groups.values())
     assert {r["tracker_name"] for r in split.runs} == {"mil"}
     assert sum("2 different configs" in r.getMessage() for r in caplog.records) == 1
     res = CliRunner().invoke(app, ["score", str(runs)], terminal_width=200)
     assert res.exit_code == 0, res.output
-    assert f"mil@{ha[:8]}" in res.stdout and f"mil@{hb[:8]}" in res.stdout
+    assert f"mil@{ha[:8]}" in res.stdout
+    assert f"mil@{hb[:8]}" in res.stdout
     assert res.stderr.count("different configs") == 1
 
 

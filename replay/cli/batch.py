@@ -29,8 +29,8 @@ from replay.cli.common import (
     frame_overrides,
     handle_errors,
 )
-from replay.extras import require
 from replay.errors import ConfigError
+from replay.extras import require
 
 DEFAULT_TRACKERS = ["alg1", "mil"]
 

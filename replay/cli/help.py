@@ -7,7 +7,7 @@ The group below swaps in subclasses that only change how help is shown.
 
 from __future__ import annotations
 
-import click
+from typer import _click as click
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
 #: Metavars of repeatable options, by parameter name.

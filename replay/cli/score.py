@@ -2,7 +2,8 @@
 
 PATH may be a recording (replayed first into ``--runs-out``, or its matching run folder there
 reused), a ``runs/`` tree, one ``runs/<recording>/`` folder, or a ``replay batch`` /
-``replay protocol`` output folder (its results.parquet). The ``--json`` layout is documented in :mod:`replay.corpus`.
+``replay protocol`` output folder (its results.parquet). The ``--json`` layout is documented in
+:mod:`replay.corpus`.
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ from rich.progress import (
 from rich.text import Text
 
 from replay.cli.common import MAX_SECONDS, check_number, handle_errors
-from replay.extras import require
 from replay.errors import ScenarioError
+from replay.extras import require
 from replay.sim.scenario import OutputFormat, Scenario, load_scenario
 
 
