@@ -17,7 +17,7 @@ def _commands() -> list[list[str]]:
     out: list[list[str]] = [[]]
 
     def walk(cmd: click.Command, prefix: list[str]) -> None:
-        if isinstance(cmd, click.Group) or hasattr(cmd, "commands"):
+        if hasattr(cmd, "commands"):
             for name, sub in getattr(cmd, "commands", {}).items():
                 out.append([*prefix, name])
                 walk(sub, [*prefix, name])
