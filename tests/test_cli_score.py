@@ -65,7 +65,8 @@ def test_score_table_and_csv(runner: CliRunner, corpus: Path) -> None:
     lines = res.stdout.splitlines()
     assert lines[0].startswith("tracker,group,N,N_f,sum_l_m,sum_L_m,mu")
     assert any(line.startswith("mil,trousers,8,8,") for line in lines)
-    res = runner.invoke(app, ["score", str(corpus / "paper_trousers_v0.5_s000"), "--csv", "--runs"])
+    res = runner.invoke(app, ["score", str(corpus / "paper_trousers_v0.5_s000"), "--csv",
+                              "--per-run"])
     assert res.exit_code == 0, res.output
     assert len(res.stdout.splitlines()) == 3  # header + alg1 + mil
 
@@ -102,7 +103,7 @@ def test_scoring_uses_annotations_and_lists_disagreements(runner: CliRunner, rec
     from runs_synth import T0_NS
 
     rec = tmp_path / "walk2"
-    write_recording(rec, SynthSpec(duration_s=1.0, images=False))
+    write_recording(rec, SynthSpec(duration_s=4.0, images=False))  # the events lie inside it
     runs = tmp_path / "runs"
     write_run(runs, "walk2", {"mil": make_table(100, truth=False),
                               "alg1": make_table(100, fp=[60])}, recording=rec)
