@@ -16,7 +16,7 @@ from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
 from replay.config import load_config
 from replay.errors import ConfigError
 
-DEFAULT_TRACKERS = ("alg1", "mil")
+DEFAULT_TRACKERS = ("alg1", "fusion", "mil")
 STATES = ("tracking", "searching", "lost", "init")
 
 

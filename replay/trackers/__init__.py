@@ -5,6 +5,7 @@ or touches files.
 """
 
 from replay.trackers import alg1 as alg1
+from replay.trackers import fusion as fusion
 from replay.trackers import mil as mil
 from replay.trackers.base import (
     Box,

@@ -45,15 +45,16 @@ class CpBoxes:
         return Box(x, y, w, h)
 
 
-def c_p_boxes(
+def project_person(
     px: npt.ArrayLike, rig: Rig, lrf: LrfImageConfig, *, person_width_m: float,
-    person_height_m: float,
-) -> CpBoxes:
-    """Where the person standing on each LRF_img pixel appears in the camera image (DESIGN 5.3).
+    person_height_m: float, person_bottom_m: float = 0.0,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """The unclipped image boxes of a person standing on each LRF_img pixel (DESIGN 5.3 steps 1-3).
 
     Pixel -> laser metres -> the ground point below it in base_footprint -> a vertical rectangle
-    ``person_width_m`` wide, perpendicular to the horizontal camera ray, from z = 0 to
-    ``person_height_m`` -> its four projected corners -> their bounding box, clipped to the image.
+    ``person_width_m`` wide, perpendicular to the horizontal camera ray, from z =
+    ``person_bottom_m`` (0, the floor) to ``person_height_m`` -> its four projected corners. Returns the (K, 2) top-left and
+    bottom-right (u, v) corners and which points are far enough in front of the camera.
     """
     ground = rig.laser_to_base(px_to_laser(px, lrf))
     ground[:, 2] = 0.0
@@ -68,14 +69,28 @@ def c_p_boxes(
     corners = np.repeat(ground[:, None, :], 4, axis=1)  # (K, 4, 3): left/right x bottom/top
     corners[:, (0, 2), :2] += half[:, None, :]
     corners[:, (1, 3), :2] -= half[:, None, :]
+    corners[:, :2, 2] = person_bottom_m
     corners[:, 2:, 2] = person_height_m
     opt = rig.base_to_optical(corners.reshape(-1, 3)).reshape(k, 4, 3)
     depth = rig.base_to_optical(ground)[:, 2]
     front = (depth >= MIN_DEPTH_M) & np.all(opt[:, :, 2] > 1e-6, axis=1) & (dist > 0)
     safe = opt.copy()
-    safe[~front, :, 2] = 1.0  # placeholders, masked out below
+    safe[~front, :, 2] = 1.0  # placeholders, masked out by ``front``
     uv = rig.camera.project(safe.reshape(-1, 3)).reshape(k, 4, 2)
-    lo, hi = uv.min(axis=1), uv.max(axis=1)
+    return uv.min(axis=1), uv.max(axis=1), front
+
+
+def c_p_boxes(
+    px: npt.ArrayLike, rig: Rig, lrf: LrfImageConfig, *, person_width_m: float,
+    person_height_m: float,
+) -> CpBoxes:
+    """Where the person standing on each LRF_img pixel appears in the camera image (DESIGN 5.3).
+
+    The projected box of ``project_person``, clipped to the image; empty when the point is too
+    near the camera or clipping keeps too little of it.
+    """
+    lo, hi, front = project_person(px, rig, lrf, person_width_m=person_width_m,
+                                   person_height_m=person_height_m)
     area = np.prod(hi - lo, axis=1)
     size = np.array([rig.camera.width, rig.camera.height], dtype=np.float64)
     clo, chi = np.clip(lo, 0.0, size), np.clip(hi, 0.0, size)

@@ -1,0 +1,168 @@
+"""The ``[fusion]`` config section: the robust fusion tracker (DESIGN 15; issue 10).
+
+The laser and camera terms are alg1's (DESIGN 5.1, 5.2) with their own values here; the rest
+is fusion's own: the target's motion model and gate, the other people's tracks, occlusion and
+re-acquisition, and the camera's share of the decision. Every field has the default that
+``benchmarks/fusion_sweep/`` chose (its ``sweep.json`` is the provenance) or, where the sweep
+did not search it, the physical value given in its comment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from replay.config import (
+    Alg1Config,
+    InitConfig,
+    LrfImageConfig,
+    MilParams,
+    N0Columns,
+    _check,
+    register_config,
+)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """fusion: alg1's rho inside a constant-velocity gate, among tracked people."""
+
+    #: LRF_img geometry (DESIGN 4), as alg1's.
+    lrf: LrfImageConfig = field(default_factory=LrfImageConfig)
+    #: Initialisation on the nearest object (DESIGN 5.4) and the scan clustering.
+    init: InitConfig = field(default_factory=InitConfig)
+    #: The camera TrackerMIL's parameters (DESIGN 6).
+    mil: MilParams = field(default_factory=MilParams)
+
+    # --- rho: alg1's terms (DESIGN 5.1, 5.2)
+    #: Candidates laid out around the predicted target (sunflower pattern).
+    K: int = 60
+    #: Radius of that pattern in LRF_img pixels (1 px = 1 cm at the default geometry).
+    epsilon_px: float = 40.0
+    #: Candidates laid out around each person-like cluster inside the gate (radius d/4).
+    K_cluster: int = 20
+    #: A candidate is accepted when its rho is under theta.
+    theta: float = 34.0
+    #: Under sigma_tau the match is confident: the camera tracker may restart, S may refresh.
+    sigma_tau: float = 7.0
+    #: n5 (wall) needs |pearson(x, f)| >= sigma_1.
+    sigma_1: float = 0.9
+    #: n7 = 1 when corr(S, C_p) < sigma_2.
+    sigma_2: float = 0.8
+    #: Weight of n0 (max contour distance).
+    lambda_0: float = 1.0
+    #: Weight of n1 (local minima).
+    lambda_1: float = 1.0
+    #: Weight of n2 (discontinuities).
+    lambda_2: float = 1.0
+    #: Weight of n3 (support size).
+    lambda_3: float = 1.0
+    #: Weight of n4 (depth span).
+    lambda_4: float = 1.0
+    #: Weight of n5 (wall).
+    lambda_5: float = 1.0
+    #: Weight of n6 (camera tracker agreement); large so the camera takes part (DESIGN 5.2).
+    lambda_6: float = 10.0
+    #: Weight of n7 (appearance mismatch); at or above theta it vetoes a candidate on its own.
+    lambda_7: float = 34.0
+    #: n2 counts jumps of f above this many pixels.
+    jump_px: int = 2
+    #: n5 needs at least this many support columns.
+    line_min_px: int = 10
+    #: n0 over the columns non-empty in both patches (the variant that works, DESIGN 5.2).
+    n0_columns: N0Columns = N0Columns.COMMON
+    #: H-S histograms count every hist_stride_px-th pixel (1 = all), as alg1.
+    hist_stride_px: int = 3
+
+    # --- the camera
+    #: Width of the person's rectangle for C_p (m).
+    person_width_m: float = 0.5
+    #: Bottom of the rectangle above the floor (m): the thighs, which a low camera sees best.
+    person_bottom_m: float = 0.3
+    #: Top of the rectangle (m): the hips and lower torso.
+    person_top_m: float = 1.1
+    #: C_p is at most this share of the image's width and of its height, so a near person
+    #: never makes it the whole image.
+    cp_max_share: float = 0.6
+    #: When TrackerMIL refuses C_p at init, shrink it by this factor around its centre ...
+    init_shrink: float = 0.7
+    #: ... at most this many times.
+    init_shrink_tries: int = 4
+    #: S is refreshed as S <- (1 - rate) S + rate hist(C_p) while isolated and confident.
+    s_refresh_rate: float = 0.1
+    #: Isolated: no other person track nearer the target than this (m).
+    isolation_m: float = 1.0
+
+    # --- the target's motion model (constant velocity, odom frame)
+    #: Chi-square probability of the 2-dof motion gate: nothing outside it is accepted.
+    gate_p: float = 0.99
+    #: Process noise: white acceleration, standard deviation (m/s^2).
+    accel_std_mps2: float = 1.5
+    #: Measurement noise of a laser position (m).
+    meas_std_m: float = 0.08
+    #: Initial velocity uncertainty (m/s).
+    init_vel_std_mps: float = 0.8
+    #: The position uncertainty stops growing at this standard deviation (m) while unseen.
+    max_pos_std_m: float = 1.5
+    #: Speeds above this (m/s) are clipped: people do not run in a corridor.
+    max_speed_mps: float = 2.0
+
+    # --- occlusion and re-acquisition
+    #: Coast on the prediction (state occluded) for up to this long (s), then lost.
+    max_coast_s: float = 2.0
+    #: Re-acquisition needs the laser part of rho under this ...
+    reacquire_theta: float = 20.0
+    #: ... and, when the candidate's C_p is in view, corr(S, C_p) at least this.
+    reacquire_corr: float = 0.8
+
+    # --- the other people
+    #: A cluster is person-like when it spans at most this (m) ...
+    person_max_width_m: float = 0.6
+    #: ... and person-like clusters nearer than this (m) are one person (two legs).
+    leg_merge_m: float = 0.4
+    #: Chi-square probability of the gate that associates a cluster with a person track.
+    track_gate_p: float = 0.99
+    #: A person track unseen for this long (s) is dropped.
+    track_max_coast_s: float = 1.0
+    #: A candidate nearer than this (m) to a cluster owned by another track is that person's.
+    own_radius_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check(self.K >= 1 and self.K_cluster >= 0, "K must be >= 1 and K_cluster >= 0")
+        _check(self.epsilon_px > 0, "epsilon_px must be > 0")
+        _check(self.theta > 0 and self.sigma_tau >= 0, "theta must be > 0, sigma_tau >= 0")
+        _check(-1 <= self.sigma_2 <= 1 and 0 <= self.sigma_1 <= 1, "sigma_1, sigma_2 out of range")
+        _check(all(v >= 0 for v in self.lambdas), "lambda_i must be >= 0")
+        _check(self.jump_px >= 0 and self.line_min_px >= 2, "jump_px >= 0, line_min_px >= 2")
+        _check(self.hist_stride_px >= 1, "hist_stride_px must be >= 1")
+        _check(self.person_width_m > 0, "person_width_m must be > 0")
+        _check(0 <= self.person_bottom_m < self.person_top_m, "need 0 <= person_bottom_m < top")
+        _check(0 < self.cp_max_share <= 1, "cp_max_share must be in (0, 1]")
+        _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
+        _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
+        _check(self.isolation_m >= 0, "isolation_m must be >= 0")
+        _check(0 < self.gate_p < 1 and 0 < self.track_gate_p < 1, "gate_p must be in (0, 1)")
+        _check(self.accel_std_mps2 > 0 and self.meas_std_m > 0, "noise must be > 0")
+        _check(self.init_vel_std_mps >= 0 and self.max_pos_std_m > 0, "bad uncertainty")
+        _check(self.max_speed_mps > 0, "max_speed_mps must be > 0")
+        _check(self.max_coast_s >= 0 and self.track_max_coast_s >= 0, "coast times must be >= 0")
+        _check(self.reacquire_theta > 0 and -1 <= self.reacquire_corr <= 1, "bad reacquire")
+        _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
+        _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
+
+    @property
+    def lambdas(self) -> tuple[float, ...]:
+        return tuple(getattr(self, f"lambda_{i}") for i in range(8))
+
+    def rho_config(self) -> Alg1Config:
+        """The same rho terms as an Alg1Config, for alg1's pure feature and rho functions."""
+        return Alg1Config(
+            lrf=self.lrf, init=self.init, mil=self.mil, K=self.K, epsilon_px=self.epsilon_px,
+            theta=self.theta, sigma_tau=self.sigma_tau, sigma_1=self.sigma_1,
+            sigma_2=self.sigma_2, **{f"lambda_{i}": v for i, v in enumerate(self.lambdas)},
+            jump_px=self.jump_px, line_min_px=self.line_min_px, n0_columns=self.n0_columns,
+            person_width_m=self.person_width_m, person_height_m=self.person_top_m,
+            hist_stride_px=self.hist_stride_px,
+        )
+
+
+register_config("fusion", FusionConfig)

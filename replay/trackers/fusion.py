@@ -1,0 +1,466 @@
+"""fusion: alg1's rho inside a constant-velocity motion gate, among tracked people (issue 10).
+
+What it adds to Algorithm 1, which it reuses for LRF_img, the patch features, rho, the camera
+histograms and the camera TrackerMIL:
+
+- **Ego-motion.** The target and every person live in the odom frame; each scan is moved there
+  through the frame's pose and the rig. Without odometry the laser frame is the world.
+- **Motion model.** A constant-velocity Kalman filter on the target (``replay.trackers.kalman``).
+  A candidate whose Mahalanobis distance to the prediction exceeds the 2-dof chi-square gate
+  (``gate_p``) is never accepted, whatever its rho. The gate grows while the target is unseen.
+- **The other people.** Every person-like cluster is tracked by its own filter, with gated
+  Hungarian association (``replay.trackers.people``). A candidate on a cluster that another
+  track owns is that person's, not a better target.
+- **Occlusion.** With no acceptable candidate the filter coasts (state ``occluded``: no output,
+  no jump) for up to ``max_coast_s``, then the target is ``lost``. Re-acquisition happens only
+  inside the grown gate, with the laser features close to P and, in view, the camera histogram
+  close to S.
+- **Camera.** C_p is the thighs-to-hips rectangle sized from range through the rig and capped
+  at ``cp_max_share`` of the image. When TrackerMIL refuses it at init it is shrunk towards the
+  torso. S is refreshed, and the camera tracker restarted, only while the target is isolated
+  and confident. lambda_6 and lambda_7 are large, so the camera can veto a candidate; a
+  candidate whose C_p is out of view has no camera terms (the gate and the laser decide there).
+
+Each step reports every candidate's reason (``candidates_why``), the gate, the person tracks
+and the terms of rho at the chosen point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from replay.errors import ConfigError
+from replay.fusion_config import FusionConfig
+from replay.lrf_image import LrfImage, laser_to_px, lrf_image, patch_stack, px_to_laser, round_px
+from replay.rig import Rig
+from replay.trackers.alg1 import image_bgr, lrf_box
+from replay.trackers.base import (
+    Box,
+    Event,
+    Features,
+    Gate,
+    PersonTrack,
+    Rejection,
+    RhoTerms,
+    State,
+    TrackStep,
+    register,
+)
+from replay.trackers.camera import (
+    MIN_AREA_PX,
+    CpBoxes,
+    Hist,
+    HsImage,
+    SafeMil,
+    camera_terms,
+    clip_box,
+    corr_rows,
+    crop,
+    project_person,
+)
+from replay.trackers.clusters import nearest_object
+from replay.trackers.features import PatchFeatures, patch_features, rho_terms, sunflower_offsets
+from replay.trackers.kalman import CvState, chi2_2dof
+from replay.trackers.people import Track, assign, nearest, person_detections
+from replay.types import FloatArray, Frame, ImageArray, Pose2D
+
+IntArray = npt.NDArray[np.int64]
+TARGET_ID = 0
+
+
+def sized_boxes(px: npt.ArrayLike, rig: Rig, cfg: FusionConfig) -> CpBoxes:
+    """C_p for fusion: the person's thighs-to-hips rectangle at its range, clipped to the image
+    and then capped at ``cp_max_share`` of the image's width and height around its centre, so a
+    near person never makes it the whole image. Empty behind the camera or when under 100 px^2.
+    """
+    lo, hi, front = project_person(px, rig, cfg.lrf, person_width_m=cfg.person_width_m,
+                                   person_height_m=cfg.person_top_m,
+                                   person_bottom_m=cfg.person_bottom_m)
+    size = np.array([rig.camera.width, rig.camera.height], dtype=np.float64)
+    clo, chi = np.clip(lo, 0.0, size), np.clip(hi, 0.0, size)
+    centre = 0.5 * (clo + chi)
+    wh = np.minimum(chi - clo, cfg.cp_max_share * size)
+    x0y0 = np.floor(centre - 0.5 * wh).astype(np.int64)
+    x1y1 = np.ceil(centre + 0.5 * wh).astype(np.int64)
+    valid = front & (np.prod(wh, axis=1) >= MIN_AREA_PX)
+    xywh = np.concatenate([x0y0, x1y1 - x0y0], axis=1)
+    xywh[~valid] = 0
+    return CpBoxes(xywh, valid)
+
+
+def shrunk(box: Box, factor: float) -> Box:
+    """``box`` scaled by ``factor`` about its centre (at least 2 x 2 px)."""
+    w, h = max(2, round(box.w * factor)), max(2, round(box.h * factor))
+    return Box(box.x + (box.w - w) // 2, box.y + (box.h - h) // 2, w, h)
+
+
+@dataclass(frozen=True, eq=False)
+class Scored:
+    """rho, its terms and the camera's view at M candidate pixels."""
+
+    px: IntArray
+    terms: FloatArray  # (M, 8)
+    feats: PatchFeatures
+    camera: FloatArray  # (M, 2) unweighted n6, n7
+    boxes: CpBoxes
+
+    @property
+    def rho(self) -> FloatArray:
+        return self.terms.sum(axis=1)
+
+    @property
+    def laser_rho(self) -> FloatArray:
+        return self.terms[:, :6].sum(axis=1)
+
+    def features(self, i: int) -> Features:
+        n1, n2, n3, n4, n5 = (float(v) for v in self.feats.n[i])
+        return Features(n1, n2, n3, n4, n5, float(self.camera[i, 0]), float(self.camera[i, 1]))
+
+    def rho_terms(self, i: int) -> RhoTerms:
+        t = tuple(float(v) for v in self.terms[i])
+        return RhoTerms(float(sum(t)), (t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7]))
+
+
+@register("fusion")
+class FusionTracker:
+    """Alg1's rho, gated by a constant-velocity filter, with every other person tracked."""
+
+    name = "fusion"
+
+    def __init__(self) -> None:
+        self._cfg = FusionConfig()
+
+    def reset(self, rig: Rig, config: Any, *, seed: int = 0) -> None:
+        """Forget everything; the next step initialises on the nearest object."""
+        if not isinstance(config, FusionConfig):
+            raise ConfigError(f"fusion needs a FusionConfig, got {type(config).__name__}")
+        cv2.setRNGSeed(seed)
+        self._cfg = config
+        self._rho_cfg = config.rho_config()
+        self._rig = rig
+        self._gate_chi2 = chi2_2dof(config.gate_p)
+        self._track_chi2 = chi2_2dof(config.track_gate_p)
+        self._offsets = sunflower_offsets(config.K, config.epsilon_px)
+        self._cluster_offsets = sunflower_offsets(max(config.K_cluster, 1), config.lrf.d / 4.0)
+        self._state = State.INIT
+        self._ref: PatchFeatures | None = None
+        self._s_hist: Hist | None = None
+        self._mil = SafeMil(config.mil)
+        self._target = CvState.start((0.0, 0.0), 1.0, 1.0)
+        self._last_seen_ns = 0
+        self._stamp_ns = 0
+        self._others: list[Track] = []
+        self._next_id = TARGET_ID + 1
+        self._odom = False
+        self._pose: Pose2D | None = None
+        self._img: LrfImage | None = None
+        self._hs: HsImage | None = None
+        self._tau_hist: Hist | None = None
+
+    # ------------------------------------------------------------------ frames
+
+    def _world(self, xy_laser: npt.ArrayLike) -> FloatArray:
+        """(N, 2) laser-frame points in the world frame (odom, or the laser frame itself)."""
+        xy = np.asarray(xy_laser, dtype=np.float64).reshape(-1, 2)
+        if self._pose is None:
+            return xy.copy()
+        return self._pose.to_odom(self._rig.laser_to_base(xy)[:, :2])
+
+    def _laser(self, xy_world: npt.ArrayLike) -> FloatArray:
+        xy = np.asarray(xy_world, dtype=np.float64).reshape(-1, 2)
+        if self._pose is None:
+            return xy.copy()
+        base = self._pose.from_odom(xy)
+        return self._rig.base_to_laser(np.column_stack([base, np.zeros(len(base))]))
+
+    def _rotation(self) -> FloatArray:
+        """The 2D rotation taking laser-frame vectors into the world frame."""
+        if self._pose is None:
+            return np.eye(2)
+        a = self._pose.yaw_rad + self._rig.laser_in_base.yaw_rad
+        c, s = math.cos(a), math.sin(a)
+        return np.array([[c, -s], [s, c]])
+
+    # ------------------------------------------------------------------ evaluation
+
+    def _score(self, px: IntArray, img: LrfImage, hs: HsImage | None,
+               tau_hist: Hist | None) -> Scored:
+        assert self._ref is not None
+        cfg = self._rho_cfg
+        feats = patch_features(patch_stack(img, px, cfg.lrf.d), cfg)
+        boxes = sized_boxes(px, self._rig, self._cfg)
+        cam = camera_terms(hs, boxes, self._s_hist, tau_hist, cfg.sigma_2)
+        cam[~boxes.valid] = 0.0  # out of view: the gate and the laser decide
+        return Scored(px, rho_terms(self._ref, feats, cam, cfg), feats, cam, boxes)
+
+    def probe(self, frame: Frame, xy_m: tuple[float, float]) -> RhoTerms | None:
+        """rho and its terms at a laser-frame point of ``frame`` (Probing; after init only)."""
+        if self._ref is None:
+            return None
+        px = round_px(laser_to_px(np.asarray([xy_m]), self._cfg.lrf))
+        if frame.stamp_ns == self._stamp_ns and self._img is not None:
+            scored = self._score(px, self._img, self._hs, self._tau_hist)
+        else:
+            bgr = image_bgr(frame)
+            hs = HsImage(bgr, self._cfg.hist_stride_px) if bgr is not None else None
+            scored = self._score(px, lrf_image(frame.scan, self._cfg.lrf), hs, None)
+        return scored.rho_terms(0)
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, frame: Frame) -> TrackStep:
+        cfg = self._cfg
+        self._img = lrf_image(frame.scan, cfg.lrf)
+        bgr = image_bgr(frame)
+        self._hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None
+        if frame.pose is not None or not self._odom:
+            self._pose = frame.pose  # a frame without a pose keeps the last one (odom runs)
+        dets_l = person_detections(
+            frame.scan, gap_m=cfg.init.cluster_gap_m, min_returns=cfg.init.cluster_min_returns,
+            max_width_m=cfg.person_max_width_m, merge_m=cfg.leg_merge_m)
+        dets = self._world(dets_l)
+        if self._state == State.INIT:
+            return self._initialise(frame, bgr, dets)
+        dt = (frame.stamp_ns - self._stamp_ns) / 1e9
+        self._stamp_ns = frame.stamp_ns
+        c_tau = self._update_camera(bgr)
+        self._predict(dt)
+
+        # Association of every cluster with every track, the target included (index 0).
+        states = [self._target] + [t.state for t in self._others]
+        gates = [self._gate_chi2] + [self._track_chi2] * len(self._others)
+        pairs = assign(states, dets, cfg.meas_std_m, gates)
+        owner = np.full(len(dets), -1, dtype=np.int64)
+        for ti, dj in pairs.items():
+            owner[dj] = ti
+
+        # Candidates: around the prediction, and around each cluster inside the gate.
+        pred_px = round_px(laser_to_px(self._laser(self._target.position), cfg.lrf))[0]
+        in_gate = self._target.mahalanobis2(dets, cfg.meas_std_m) <= self._gate_chi2
+        centres = round_px(laser_to_px(dets_l[in_gate], cfg.lrf)) if len(dets) else \
+            np.zeros((0, 2), dtype=np.int64)
+        pts = [pred_px + self._offsets]
+        if cfg.K_cluster > 0:
+            pts += [c + self._cluster_offsets for c in centres]
+        cand = np.vstack(pts).astype(np.int64)
+        scored = self._score(cand, self._img, self._hs, self._tau_hist)
+        cand_w = self._world(px_to_laser(cand, cfg.lrf))
+        was = self._state
+        why = self._reasons(scored, cand_w, dets, owner, bgr, reacquire=was != State.TRACKING)
+        rho = scored.rho
+        ok = np.flatnonzero(why == 0)
+        best = int(ok[np.argmin(rho[ok])]) if len(ok) else int(np.argmin(rho))
+        common: dict[str, Any] = dict(
+            min_rho=float(rho[best]), candidates_px=cand, candidates_rho=rho,
+            candidates_why=tuple(REASONS[int(w)] for w in why),
+            reference=self._reference(), chosen=scored.features(best),
+            chosen_terms=scored.rho_terms(best), c_p=scored.boxes.box(best), c_tau=c_tau,
+            camera_used=self._hs is not None and self._s_hist is not None,
+            lrf_box=lrf_box((int(cand[best, 0]), int(cand[best, 1])), cfg.lrf.d),
+        )
+        gate = self._gate()
+        if len(ok) == 0:
+            self._update_others(frame.stamp_ns, dets, owner, pairs, ())
+            unseen_s = (frame.stamp_ns - self._last_seen_ns) / 1e9
+            state = State.LOST if unseen_s > cfg.max_coast_s else State.OCCLUDED
+            events: tuple[Event, ...] = ()
+            if state == State.LOST and was != State.LOST:
+                self._target = self._target.stopped(cfg.init_vel_std_mps)
+                events = (Event.LOST,)
+            self._state = state
+            return TrackStep(frame.index, frame.stamp_ns, state, events=events,
+                             tracks=self._tracks(), gate=gate, **common)
+
+        # Accepted: the measurement is the cluster under the chosen point when there is one.
+        near = nearest(cand_w[best], dets, cfg.own_radius_m)[0]
+        meas = dets[near] if near >= 0 else cand_w[best]
+        self._target = self._target.update(meas, cfg.meas_std_m)
+        self._last_seen_ns = frame.stamp_ns
+        used = {pairs[0]} if 0 in pairs else set()
+        if near >= 0:
+            used.add(int(near))
+        self._update_others(frame.stamp_ns, dets, owner, pairs, used)
+        events_l = [Event.REACQUIRED] if was != State.TRACKING else []
+        reinit = False
+        c_p = scored.boxes.box(best)
+        if float(rho[best]) < cfg.sigma_tau and self._isolated():
+            reinit = self._refresh_camera(bgr, c_p)
+            if reinit:
+                events_l.append(Event.REINIT)
+        self._state = State.TRACKING
+        xy = self._laser(self._target.position)[0]
+        px = round_px(laser_to_px(xy, cfg.lrf))[0]
+        return TrackStep(
+            frame.index, frame.stamp_ns, State.TRACKING,
+            target_xy_m=(float(xy[0]), float(xy[1])), target_px=(int(px[0]), int(px[1])),
+            reinit=reinit, events=tuple(events_l), tracks=self._tracks(), gate=gate, **common,
+        )
+
+    def _reasons(self, scored: Scored, cand_w: FloatArray, dets: FloatArray,
+                 owner: IntArray, bgr: ImageArray | None, *, reacquire: bool) -> IntArray:
+        """Per candidate, the index in REASONS of the first test it fails (0: accepted)."""
+        cfg = self._cfg
+        why = np.zeros(len(cand_w), dtype=np.int64)
+        laser, rho = scored.laser_rho, scored.rho
+        near = nearest(cand_w, dets, cfg.own_radius_m)
+        other = (near >= 0) & (np.where(near >= 0, owner[near], -1) > 0)
+        outside = self._target.mahalanobis2(cand_w, cfg.meas_std_m) > self._gate_chi2
+        appearance = rho >= cfg.theta
+        laser_bad = laser >= cfg.theta
+        if reacquire:
+            laser_bad |= laser >= cfg.reacquire_theta
+            look = ~(outside | other | laser_bad) & scored.boxes.valid
+            if self._hs is not None and self._s_hist is not None and look.any():
+                rows = self._hs.hists(scored.boxes.xywh[look])
+                appearance[np.flatnonzero(look)] |= corr_rows(rows, self._s_hist) < \
+                    cfg.reacquire_corr
+        for code, mask in ((4, appearance), (3, laser_bad), (2, other), (1, outside)):
+            why[mask] = code  # the last written, i.e. the first test in REASONS order, wins
+        return why
+
+    # ------------------------------------------------------------------ tracks
+
+    def _predict(self, dt: float) -> None:
+        cfg = self._cfg
+        self._target = self._target.predict(dt, cfg.accel_std_mps2,
+                                            max_pos_std_m=cfg.max_pos_std_m,
+                                            max_speed_mps=cfg.max_speed_mps)
+        self._others = [
+            Track(t.track_id, t.state.predict(dt, cfg.accel_std_mps2,
+                                              max_pos_std_m=cfg.max_pos_std_m,
+                                              max_speed_mps=cfg.max_speed_mps),
+                  t.last_seen_ns, t.hits)
+            for t in self._others
+        ]
+
+    def _update_others(self, stamp_ns: int, dets: FloatArray, owner: IntArray,
+                       pairs: dict[int, int], used: Any) -> None:
+        """Update matched tracks, start tracks on free clusters, drop the long unseen."""
+        cfg = self._cfg
+        out = []
+        for i, t in enumerate(self._others, start=1):
+            j = pairs.get(i)
+            if j is not None and j not in used:
+                out.append(Track(t.track_id, t.state.update(dets[j], cfg.meas_std_m), stamp_ns,
+                                 t.hits + 1))
+            elif (stamp_ns - t.last_seen_ns) / 1e9 <= cfg.track_max_coast_s:
+                out.append(t)
+        for j in range(len(dets)):
+            if owner[j] < 0 and j not in used:
+                out.append(Track(self._next_id, CvState.start(dets[j], cfg.meas_std_m,
+                                                              cfg.init_vel_std_mps), stamp_ns))
+                self._next_id += 1
+        self._others = out
+
+    def _isolated(self) -> bool:
+        here = self._target.position
+        return all(float(np.hypot(*(t.state.position - here))) >= self._cfg.isolation_m
+                   for t in self._others if t.last_seen_ns == self._stamp_ns)
+
+    def _tracks(self) -> tuple[PersonTrack, ...]:
+        rot_t = self._rotation().T
+        out = []
+        for tid, s, conf in [(TARGET_ID, self._target, 1.0)] + [
+                (t.track_id, t.state, min(1.0, t.hits / 5.0)) for t in self._others]:
+            xy = self._laser(s.position)[0]
+            v = rot_t @ s.velocity
+            out.append(PersonTrack(tid, (float(xy[0]), float(xy[1])), (float(v[0]), float(v[1])),
+                                   is_target=tid == TARGET_ID, confidence=conf))
+        return tuple(out)
+
+    def _gate(self) -> Gate:
+        rot = self._rotation()
+        cov = rot.T @ self._target.innovation_cov(self._cfg.meas_std_m) @ rot
+        c = self._laser(self._target.position)[0]
+        return Gate((float(c[0]), float(c[1])),
+                    ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
+                    self._gate_chi2)
+
+    # ------------------------------------------------------------------ camera
+
+    def _update_camera(self, bgr: ImageArray | None) -> Box | None:
+        """The camera TrackerMIL's box C_tau (clipped), and its histogram; None without one."""
+        self._tau_hist = None
+        if bgr is None or self._hs is None:
+            return None
+        rect = self._mil.update(bgr)
+        box = None if rect is None else clip_box(rect, bgr.shape[1], bgr.shape[0])
+        if box is not None:
+            self._tau_hist = self._hs.hist(box)
+        return box
+
+    def _start_camera(self, bgr: ImageArray, box: Box) -> Box | None:
+        """Start TrackerMIL on ``box``, shrinking it towards the torso while OpenCV refuses it."""
+        for _ in range(self._cfg.init_shrink_tries + 1):
+            if self._mil.start(bgr, box):
+                return box
+            box = shrunk(box, self._cfg.init_shrink)
+        return None
+
+    def _refresh_camera(self, bgr: ImageArray | None, c_p: Box | None) -> bool:
+        """While isolated and confident: blend S towards C_p and restart the camera tracker."""
+        if bgr is None or self._hs is None or c_p is None:
+            return False
+        if self._s_hist is not None:
+            r = self._cfg.s_refresh_rate
+            self._s_hist = (1.0 - r) * self._s_hist + r * self._hs.hist(c_p)
+        return self._start_camera(bgr, c_p) is not None
+
+    # ------------------------------------------------------------------ init
+
+    def _initialise(self, frame: Frame, bgr: ImageArray | None, dets: FloatArray) -> TrackStep:
+        cfg = self._cfg
+        self._stamp_ns = frame.stamp_ns
+        centroid = nearest_object(frame.scan, cfg.init)
+        if centroid is None:
+            return TrackStep(frame.index, frame.stamp_ns, State.INIT,
+                             camera_used=self._hs is not None)
+        assert self._img is not None
+        self._odom = frame.pose is not None
+        goal_a = round_px(laser_to_px(centroid, cfg.lrf))[0]
+        goal = (int(goal_a[0]), int(goal_a[1]))
+        self._ref = patch_features(patch_stack(self._img, [goal], cfg.lrf.d), self._rho_cfg)
+        here = self._world(centroid.reshape(1, 2))[0]
+        self._target = CvState.start(here, cfg.meas_std_m, cfg.init_vel_std_mps)
+        self._last_seen_ns = frame.stamp_ns
+        c_p = sized_boxes(np.asarray([goal]), self._rig, cfg).box(0)
+        sample, c_tau = None, None
+        self._s_hist = None
+        if bgr is not None and self._hs is not None and c_p is not None:
+            c_tau = self._start_camera(bgr, c_p)
+            s_box = c_tau if c_tau is not None else c_p
+            sample = crop(bgr, s_box).copy()
+            self._s_hist = self._hs.hist(s_box)
+        free = nearest(dets, here.reshape(1, 2), cfg.leg_merge_m) < 0
+        self._others = []
+        self._next_id = TARGET_ID + 1
+        for xy in dets[free]:
+            self._others.append(Track(self._next_id, CvState.start(
+                xy, cfg.meas_std_m, cfg.init_vel_std_mps), frame.stamp_ns))
+            self._next_id += 1
+        self._state = State.TRACKING
+        n1, n2, n3, n4, n5 = (float(v) for v in self._ref.n[0])
+        return TrackStep(
+            frame.index, frame.stamp_ns, State.TRACKING,
+            target_xy_m=(float(centroid[0]), float(centroid[1])), target_px=goal, min_rho=0.0,
+            reference=self._reference(), chosen=Features(n1, n2, n3, n4, n5, 0.0, 0.0),
+            c_p=c_p, c_tau=c_tau, camera_used=self._s_hist is not None, events=(Event.INIT,),
+            sample=sample, lrf_box=lrf_box(goal, cfg.lrf.d), tracks=self._tracks(),
+            gate=self._gate(),
+        )
+
+    def _reference(self) -> Features:
+        assert self._ref is not None
+        n1, n2, n3, n4, n5 = (float(v) for v in self._ref.n[0])
+        return Features(n1, n2, n3, n4, n5)
+
+
+#: Reason codes of ``FusionTracker._reasons``, in the order the tests are applied.
+REASONS = (Rejection.ACCEPTED, Rejection.GATE, Rejection.OTHER_TRACK, Rejection.RHO,
+           Rejection.APPEARANCE)
