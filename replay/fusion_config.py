@@ -41,7 +41,7 @@ class FusionConfig:
     #: Candidates laid out around each person-like cluster inside the gate (radius d/4).
     K_cluster: int = 20
     #: A candidate is accepted when its rho is under theta.
-    theta: float = 34.0
+    theta: float = 40.0
     #: Under sigma_tau the match is confident: the camera tracker may restart, S may refresh.
     sigma_tau: float = 7.0
     #: n5 (wall) needs |pearson(x, f)| >= sigma_1.
@@ -63,7 +63,7 @@ class FusionConfig:
     #: Weight of n6 (camera tracker agreement); large so the camera takes part (DESIGN 5.2).
     lambda_6: float = 10.0
     #: Weight of n7 (appearance mismatch); at or above theta it vetoes a candidate on its own.
-    lambda_7: float = 34.0
+    lambda_7: float = 40.0
     #: n2 counts jumps of f above this many pixels.
     jump_px: int = 2
     #: n5 needs at least this many support columns.
@@ -96,9 +96,9 @@ class FusionConfig:
     #: Chi-square probability of the 2-dof motion gate: nothing outside it is accepted.
     gate_p: float = 0.99
     #: Process noise: white acceleration, standard deviation (m/s^2).
-    accel_std_mps2: float = 1.5
+    accel_std_mps2: float = 1.0
     #: Measurement noise of a laser position (m).
-    meas_std_m: float = 0.08
+    meas_std_m: float = 0.12
     #: Initial velocity uncertainty (m/s).
     init_vel_std_mps: float = 0.8
     #: The position uncertainty stops growing at this standard deviation (m) while unseen.
@@ -110,7 +110,7 @@ class FusionConfig:
     #: Coast on the prediction (state occluded) for up to this long (s), then lost.
     max_coast_s: float = 2.0
     #: Re-acquisition needs the laser part of rho under this ...
-    reacquire_theta: float = 20.0
+    reacquire_theta: float = 34.0
     #: ... and, when the candidate's C_p is in view, corr(S, C_p) at least this.
     reacquire_corr: float = 0.8
 
@@ -118,7 +118,7 @@ class FusionConfig:
     #: A cluster is person-like when it spans at most this (m) ...
     person_max_width_m: float = 0.6
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
-    leg_merge_m: float = 0.4
+    leg_merge_m: float = 0.55
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.

@@ -29,7 +29,7 @@ from replay.config import Alg1Config
 from replay.errors import ConfigError, ReplayError
 from replay.lrf_image import LrfImage, laser_to_px, lrf_image, patch_stack, px_to_laser, round_px
 from replay.rig import Rig
-from replay.trackers.base import Box, Event, Features, State, TrackStep, register
+from replay.trackers.base import Box, Event, Features, RhoTerms, State, TrackStep, register
 from replay.trackers.camera import (
     CpBoxes,
     Hist,
@@ -111,6 +111,7 @@ class Alg1Tracker:
         self._img: LrfImage | None = None
         self._hs: HsImage | None = None
         self._tau_hist: Hist | None = None
+        self._probe_stamp_ns: int | None = None
 
     # ------------------------------------------------------------------ evaluation
 
@@ -124,6 +125,26 @@ class Alg1Tracker:
         boxes = self._boxes(pts)
         cam = camera_terms(self._hs, boxes, self._s_hist, self._tau_hist, cfg.sigma_2)
         return Evaluation(pts, rho_terms(self._ref, feats, cam, cfg), cam, feats, boxes)
+
+    def probe(self, frame: Frame, xy_m: tuple[float, float]) -> RhoTerms | None:
+        """rho and its terms at a laser-frame point of ``frame`` (base.Probing), after init.
+
+        On the frame just stepped it uses that step's LRF_img, image and C_tau; on another frame
+        it draws that frame's LRF_img and image, without C_tau (n6 = 0). Never changes a step.
+        """
+        if self._ref is None or self._rig is None:
+            return None
+        cfg = self._cfg
+        px = round_px(laser_to_px(np.asarray([xy_m], dtype=np.float64), cfg.lrf))
+        img, hs, tau = self._img, self._hs, self._tau_hist
+        if frame.stamp_ns != self._probe_stamp_ns or img is None:
+            img, tau = lrf_image(frame.scan, cfg.lrf), None
+            bgr = image_bgr(frame)
+            hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None
+        feats = patch_features(patch_stack(img, px, cfg.lrf.d), cfg)
+        cam = camera_terms(hs, self._boxes(px), self._s_hist, tau, cfg.sigma_2)
+        t = tuple(float(v) for v in rho_terms(self._ref, feats, cam, cfg)[0])
+        return RhoTerms(float(sum(t)), (t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7]))
 
     def _boxes(self, px: IntArray) -> CpBoxes:
         assert self._rig is not None
@@ -140,6 +161,7 @@ class Alg1Tracker:
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg
         self._img = lrf_image(frame.scan, cfg.lrf)
+        self._probe_stamp_ns = frame.stamp_ns  # probe() reuses this frame's inputs
         bgr = image_bgr(frame)
         self._hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None
         pose, self._pose = self._pose, frame.pose

@@ -309,7 +309,8 @@ class FusionTracker:
         why = np.zeros(len(cand_w), dtype=np.int64)
         laser, rho = scored.laser_rho, scored.rho
         near = nearest(cand_w, dets, cfg.own_radius_m)
-        other = (near >= 0) & (np.where(near >= 0, owner[near], -1) > 0)
+        owners = np.append(owner, -1)  # near = -1 (no cluster) reads the appended -1
+        other = owners[near] > 0
         outside = self._target.mahalanobis2(cand_w, cfg.meas_std_m) > self._gate_chi2
         appearance = rho >= cfg.theta
         laser_bad = laser >= cfg.theta
@@ -351,8 +352,9 @@ class FusionTracker:
                                  t.hits + 1))
             elif (stamp_ns - t.last_seen_ns) / 1e9 <= cfg.track_max_coast_s:
                 out.append(t)
+        mine = nearest(dets, self._target.position.reshape(1, 2), cfg.leg_merge_m) >= 0
         for j in range(len(dets)):
-            if owner[j] < 0 and j not in used:
+            if owner[j] < 0 and j not in used and not mine[j]:  # the target's other leg
                 out.append(Track(self._next_id, CvState.start(dets[j], cfg.meas_std_m,
                                                               cfg.init_vel_std_mps), stamp_ns))
                 self._next_id += 1

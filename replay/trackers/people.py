@@ -26,8 +26,9 @@ def person_detections(scan: Scan, *, gap_m: float, min_returns: int, max_width_m
     """(M, 2) laser-frame centres of person-like clusters.
 
     A cluster (``cluster_scan``) with at least ``min_returns`` returns whose points span at most
-    ``max_width_m`` is a leg or a body; clusters whose centroids are nearer than ``merge_m`` are
-    merged (single linkage) into one person at the mean of their points.
+    ``max_width_m`` is a leg or a body. Clusters whose centroids are nearer than ``merge_m`` are
+    paired, nearest pairs first and each cluster at most once (two legs), into one person at the
+    mean of their points; so two people side by side are never chained into one.
     """
     c = cluster_scan(scan, gap_m)
     if len(c.sizes) == 0:
@@ -43,16 +44,20 @@ def person_detections(scan: Scan, *, gap_m: float, min_returns: int, max_width_m
         return np.zeros((0, 2))
     cents = c.centroids_xy_m[keep]
     sizes = c.sizes[keep].astype(np.float64)
-    group = np.arange(len(keep))
     d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1))
-    for i, j in zip(*np.nonzero(np.triu(d < merge_m, 1)), strict=True):
-        gi, gj = group[i], group[j]
-        if gi != gj:
-            group[group == gj] = gi
+    mate = np.full(len(keep), -1)
+    ii, jj = np.nonzero(np.triu(d < merge_m, 1))
+    for k in np.argsort(d[ii, jj], kind="stable"):  # nearest pairs first, each leg once
+        i, j = ii[k], jj[k]
+        if mate[i] < 0 and mate[j] < 0:
+            mate[i], mate[j] = j, i
     out = []
-    for g in np.unique(group):
-        m = group == g
-        out.append((cents[m] * sizes[m, None]).sum(axis=0) / sizes[m].sum())
+    for i in range(len(keep)):
+        if mate[i] < 0:
+            out.append(cents[i])
+        elif i < mate[i]:
+            m = [i, mate[i]]
+            out.append((cents[m] * sizes[m, None]).sum(axis=0) / sizes[m].sum())
     return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
 

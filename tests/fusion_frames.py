@@ -1,0 +1,87 @@
+"""In-memory laser Frames with several walkers, a teleport and a hidden stretch (fusion tests).
+
+The robot follows the target ``follow_m`` behind along odom +x, facing +x. Every person is two
+leg circles (tests/synth.py's ``Walker``); the corridor walls are out of range, the far wall is
+at ``wall_x_m``. Pure functions of their arguments, so two calls give equal frames.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from person_frames import BEAMS, FOV_RAD, NS, RANGE_MAX_M, T0_NS, ranges_m
+from synth import Walker
+
+from replay.rig import Rig
+from replay.types import Frame, Pose2D, Scan, Truth
+
+
+@dataclass(frozen=True)
+class Crowd:
+    """A target and others; the target is shifted sideways by ``teleport_m`` from
+    ``teleport_s`` on, and missing from the scan during ``hidden_s``."""
+
+    target: Walker = Walker((1.3, 0.0), (0.5, 0.0))
+    others: Sequence[Walker] = ()
+    n_frames: int = 40
+    dt_s: float = 0.1
+    follow_m: float = 1.2
+    wall_x_m: float = 8.0
+    teleport_s: float | None = None
+    teleport_m: float = 0.0
+    hidden_s: tuple[float, float] | None = None
+    odometry: bool = True
+    noise_m: float = 0.004
+    seed: int = 0
+
+    def target_xy(self, t_s: float) -> tuple[float, float]:
+        x, y = self.target.xy(t_s)
+        if self.teleport_s is not None and t_s >= self.teleport_s - 1e-9:
+            y += self.teleport_m
+        return (x, y)
+
+    def hidden(self, t_s: float) -> bool:
+        return self.hidden_s is not None and self.hidden_s[0] <= t_s < self.hidden_s[1]
+
+
+def legs(w: Walker, xy: tuple[float, float], t_s: float) -> np.ndarray:
+    return w.legs_xy(t_s) - np.asarray(w.xy(t_s)) + np.asarray(xy)
+
+
+def crowd_frames(crowd: Crowd, rig: Rig) -> list[Frame]:
+    """The crowd's frames (no images): scan, odom pose (or none) and truth (target, others)."""
+    rng = np.random.default_rng(crowd.seed)
+    inc = FOV_RAD / (BEAMS - 1)
+    beam_angles = -FOV_RAD / 2 + inc * np.arange(BEAMS)
+    laser_x = float(rig.laser_in_base.translation[0])
+    frames = []
+    for i in range(crowd.n_frames):
+        t = i * crowd.dt_s
+        stamp = T0_NS + round(t * NS)
+        target = crowd.target_xy(t)
+        pose = Pose2D(max(0.0, crowd.target.xy(t)[0] - crowd.follow_m - laser_x), 0.0, 0.0)
+        circles = [] if crowd.hidden(t) else [legs(crowd.target, target, t)]
+        circles += [w.legs_xy(t) for w in crowd.others]
+        all_legs = np.vstack(circles) if circles else np.zeros((0, 2))
+        origin = np.array([pose.x_m + laser_x, pose.y_m])
+        r = ranges_m(origin, beam_angles, all_legs, crowd.wall_x_m)
+        r = r + rng.normal(0.0, crowd.noise_m, BEAMS)
+        scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, inc, 0.02, RANGE_MAX_M, r)
+        others = np.array([w.xy(t) for w in crowd.others]).reshape(-1, 2)
+        frames.append(Frame(i, stamp, stamp, scan, None,
+                            pose if crowd.odometry else None, Truth(target, others)))
+    return frames
+
+
+def in_laser(frame: Frame, rig: Rig, xy_odom: tuple[float, float]) -> np.ndarray:
+    """An odom point in the laser frame at ``frame``'s pose."""
+    assert frame.pose is not None
+    base = frame.pose.from_odom(np.array([xy_odom]))
+    return rig.base_to_laser(np.column_stack([base, np.zeros(1)]))[0]
+
+
+def distance(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> float:
+    return math.hypot(float(a[0]) - float(b[0]), float(a[1]) - float(b[1]))
