@@ -393,4 +393,4 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
         except ConfigError as err:
             raise ConfigError(err.reason, path=p) from err
     return apply_overrides(cfg, overrides)
-from replay import fusion_config as fusion_config  # noqa: E402,F401  registers [fusion]
+from replay import fusion_config as fusion_config  # noqa: E402  registers [fusion]

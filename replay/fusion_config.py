@@ -37,7 +37,7 @@ class FusionConfig:
     #: Candidates laid out around the predicted target (sunflower pattern).
     K: int = 60
     #: Radius of that pattern in LRF_img pixels (1 px = 1 cm at the default geometry).
-    epsilon_px: float = 40.0
+    candidate_radius_px: float = 40.0
     #: Candidates laid out around each person-like cluster inside the gate (radius d/4).
     K_cluster: int = 20
     #: A candidate is accepted when its rho is under theta.
@@ -128,7 +128,7 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         _check(self.K >= 1 and self.K_cluster >= 0, "K must be >= 1 and K_cluster >= 0")
-        _check(self.epsilon_px > 0, "epsilon_px must be > 0")
+        _check(self.candidate_radius_px > 0, "candidate_radius_px must be > 0")
         _check(self.theta > 0 and self.sigma_tau >= 0, "theta must be > 0, sigma_tau >= 0")
         _check(-1 <= self.sigma_2 <= 1 and 0 <= self.sigma_1 <= 1, "sigma_1, sigma_2 out of range")
         _check(all(v >= 0 for v in self.lambdas), "lambda_i must be >= 0")
@@ -156,9 +156,12 @@ class FusionConfig:
     def rho_config(self) -> Alg1Config:
         """The same rho terms as an Alg1Config, for alg1's pure feature and rho functions."""
         return Alg1Config(
-            lrf=self.lrf, init=self.init, mil=self.mil, K=self.K, epsilon_px=self.epsilon_px,
+            lrf=self.lrf, init=self.init, mil=self.mil, K=self.K,
+            epsilon_px=self.candidate_radius_px,
             theta=self.theta, sigma_tau=self.sigma_tau, sigma_1=self.sigma_1,
-            sigma_2=self.sigma_2, **{f"lambda_{i}": v for i, v in enumerate(self.lambdas)},
+            sigma_2=self.sigma_2, lambda_0=self.lambda_0, lambda_1=self.lambda_1,
+            lambda_2=self.lambda_2, lambda_3=self.lambda_3, lambda_4=self.lambda_4,
+            lambda_5=self.lambda_5, lambda_6=self.lambda_6, lambda_7=self.lambda_7,
             jump_px=self.jump_px, line_min_px=self.line_min_px, n0_columns=self.n0_columns,
             person_width_m=self.person_width_m, person_height_m=self.person_top_m,
             hist_stride_px=self.hist_stride_px,

@@ -43,6 +43,7 @@ import rerun as rr
 
 from replay.config import LrfImageConfig, to_dict
 from replay.errors import OutputError
+from replay.rerun_tracks import TrackLayer
 from replay.sinks import FrameClass, RunMeta, ScoredStep
 from replay.trackers.base import Box, Event, State, TrackStep
 from replay.types import Frame
@@ -279,6 +280,7 @@ class RerunSink:
         #: Entities whose last log was an empty batch: another empty one would change nothing.
         self._empty: set[str] = set()
         self._meta: RunMeta | None = None
+        self._track_layer = TrackLayer()  # gate, person tracks, reasons (replay.rerun_tracks)
 
     # ------------------------------------------------------------------ Sink protocol
 
@@ -656,6 +658,9 @@ class RerunSink:
                   crop_src: tuple[npt.NDArray[np.uint8] | None, int]) -> None:
         step = scored.step
         self._log_lrf_step(rec, t, step, lrf_img)
+        if self._meta is not None:
+            self._track_layer.log(self._put, rec, t, frame, step, self._meta.rig,
+                                  self._lrf_cfgs.get(t, self._lrf_cfg))
         self._log_camera_step(rec, t, step, crop_src)
         self._log_metrics(t, frame, scored)
         if scored.odom_xy_m is not None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from person_frames import BEAMS, FOV_RAD, NS, RANGE_MAX_M, T0_NS, ranges_m
@@ -24,7 +24,7 @@ class Crowd:
     """A target and others; the target is shifted sideways by ``teleport_m`` from
     ``teleport_s`` on, and missing from the scan during ``hidden_s``."""
 
-    target: Walker = Walker((1.3, 0.0), (0.5, 0.0))
+    target: Walker = field(default_factory=lambda: Walker((1.3, 0.0), (0.5, 0.0)))
     others: Sequence[Walker] = ()
     n_frames: int = 40
     dt_s: float = 0.1

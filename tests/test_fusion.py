@@ -35,7 +35,8 @@ def errors(steps: list[TrackStep], frames: list[Frame], rig: Rig) -> list[float 
     """Per frame, the laser-frame distance of the estimate to the target (None: no estimate)."""
     out: list[float | None] = []
     for s, f in zip(steps, frames, strict=True):
-        assert f.truth is not None and f.truth.target_xy_m is not None
+        assert f.truth is not None
+        assert f.truth.target_xy_m is not None
         truth = in_laser(f, rig, f.truth.target_xy_m)
         out.append(None if s.target_xy_m is None else distance(s.target_xy_m, truth))
     return out
@@ -52,7 +53,8 @@ def test_chi2_and_constant_velocity_prediction_by_hand() -> None:
     assert p.P[1, 1] == pytest.approx(0.1 + 0.25 * 0.2 + 4 * 0.125 / 3)
     assert p.P[0, 2] == pytest.approx(0.5 * 0.2 + 4 * 0.25 / 2)
     assert p.P[2, 2] == pytest.approx(0.2 + 4 * 0.5)
-    assert p.P[0, 1] == 0.0 and p.P[0, 3] == 0.0
+    assert p.P[0, 1] == 0.0
+    assert p.P[0, 3] == 0.0
     # the innovation covariance adds R = 0.1^2 I; a point 1 m along x is 1 / (P00 + 0.01) away
     assert s.mahalanobis2([[2.0, 2.0]], 0.1)[0] == pytest.approx(1.0 / 0.11)
     # an update with a measurement at the prediction leaves the mean and shrinks P
@@ -68,7 +70,8 @@ def test_gate_refuses_a_teleport(rig: Rig) -> None:
     err = errors(steps, frames, rig)
     assert all(e is not None and e < 0.35 for e in err[:20])  # tracking before the jump
     at = steps[20]
-    assert at.state is State.OCCLUDED and at.target_xy_m is None
+    assert at.state is State.OCCLUDED
+    assert at.target_xy_m is None
     assert at.gate is not None
     # the teleported person is outside the gate: (p - c)^T S^-1 (p - c) > chi2
     new = in_laser(frames[20], rig, crowd.target_xy(2.0))
@@ -79,7 +82,8 @@ def test_gate_refuses_a_teleport(rig: Rig) -> None:
     # it is taken again only once the coasting gate has grown over it (and its patch matches P)
     back = next(i for i in range(21, len(steps)) if steps[i].target_xy_m is not None)
     gate = steps[back].gate
-    assert gate is not None and steps[back].state is State.TRACKING
+    assert gate is not None
+    assert steps[back].state is State.TRACKING
     assert Event.REACQUIRED in steps[back].events
     new = in_laser(frames[back], rig, crowd.target_xy(back * 0.1))
     d = np.asarray(new) - np.asarray(gate.center_xy_m)
@@ -96,7 +100,8 @@ def test_coasting_through_a_1_5_s_occlusion_keeps_the_identity(rig: Rig) -> None
     assert all(s.state is State.OCCLUDED and s.target_xy_m is None for s in hidden)
     # the gate coasts with the person and grows while unseen
     areas = [np.linalg.det(np.asarray(s.gate.cov)) for s in hidden if s.gate is not None]
-    assert areas == sorted(areas) and areas[-1] > 4 * areas[0]
+    assert areas == sorted(areas)
+    assert areas[-1] > 4 * areas[0]
     err = errors(steps, frames, rig)
     after = err[31:]
     assert steps[-1].state is State.TRACKING
@@ -144,10 +149,13 @@ def test_probe_gives_rho_at_a_point_and_nothing_before_init(rig: Rig) -> None:
         first = t.step(frames[0])
         assert first.target_xy_m is not None
         at_p = t.probe(frames[0], first.target_xy_m)
-        assert at_p is not None and at_p.rho == pytest.approx(0.0, abs=1e-9)  # rho(P, P) = 0
+        assert at_p is not None
+        assert at_p.rho == pytest.approx(0.0, abs=1e-9)
         step = t.step(frames[1])
         far = t.probe(frames[1], (0.0, 2.3))  # an empty patch: its n0 alone is d = 75 or more
-        assert far is not None and far.rho == pytest.approx(sum(far.terms)) and far.rho >= 34
+        assert far is not None
+        assert far.rho == pytest.approx(sum(far.terms))
+        assert far.rho >= 34
         if step.chosen_terms is not None:
             assert step.chosen_terms.rho == pytest.approx(step.min_rho)
 

@@ -49,12 +49,13 @@ def project_person(
     px: npt.ArrayLike, rig: Rig, lrf: LrfImageConfig, *, person_width_m: float,
     person_height_m: float, person_bottom_m: float = 0.0,
 ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
-    """The unclipped image boxes of a person standing on each LRF_img pixel (DESIGN 5.3 steps 1-3).
+    """The unclipped image box of a person standing on each LRF_img pixel (DESIGN 5.3, 1-3).
 
     Pixel -> laser metres -> the ground point below it in base_footprint -> a vertical rectangle
     ``person_width_m`` wide, perpendicular to the horizontal camera ray, from z =
-    ``person_bottom_m`` (0, the floor) to ``person_height_m`` -> its four projected corners. Returns the (K, 2) top-left and
-    bottom-right (u, v) corners and which points are far enough in front of the camera.
+    ``person_bottom_m`` (0, the floor) to ``person_height_m`` -> its four projected corners.
+    Returns the (K, 2) top-left and bottom-right (u, v) corners, and which points are far
+    enough in front of the camera.
     """
     ground = rig.laser_to_base(px_to_laser(px, lrf))
     ground[:, 2] = 0.0

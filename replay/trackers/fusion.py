@@ -146,7 +146,7 @@ class FusionTracker:
         self._rig = rig
         self._gate_chi2 = chi2_2dof(config.gate_p)
         self._track_chi2 = chi2_2dof(config.track_gate_p)
-        self._offsets = sunflower_offsets(config.K, config.epsilon_px)
+        self._offsets = sunflower_offsets(config.K, config.candidate_radius_px)
         self._cluster_offsets = sunflower_offsets(max(config.K_cluster, 1), config.lrf.d / 4.0)
         self._state = State.INIT
         self._ref: PatchFeatures | None = None
