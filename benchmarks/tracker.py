@@ -1,8 +1,9 @@
 """Per-frame cost of the tracker cores by stage, and alg1's own work against one TrackerMIL update.
 
 DESIGN 13: alg1 per frame, excluding the camera tracker (its update and re-initialisations), must
-cost at most 30% of one TrackerMIL update on the same frame. Prints the ratios measured in this
-run plus the absolute median times.
+cost at most 30% of one TrackerMIL update on the same frame. DESIGN 15: fusion's own work (the
+same exclusion; its person tracks and filters included) at most 50%. Prints the ratios measured
+in this run plus the absolute median times.
 
     .venv/bin/python benchmarks/tracker.py [RECORDING] [--frames N] [--hist-stride S]
 
@@ -24,10 +25,11 @@ from typing import Any
 import numpy as np
 
 from replay.config import Alg1Config, FramesConfig, MilConfig, N0Columns
+from replay.fusion_config import FusionConfig
 from replay.lrf_image import laser_to_px, lrf_image, patch_stack, round_px
 from replay.rig import Rig, load_profile
 from replay.trackers import create
-from replay.trackers.alg1 import Alg1Tracker, image_bgr
+from replay.trackers.alg1 import image_bgr
 from replay.trackers.camera import HsImage, SafeMil, c_p_boxes, camera_terms
 from replay.trackers.clusters import nearest_object
 from replay.trackers.features import patch_features, rho_terms, sunflower_offsets
@@ -77,6 +79,24 @@ class Timing:
         ms, out = timed(lambda: self._mil.update(*a))
         self.ms += ms
         return out
+
+
+def own_work(tracker: Any, rig: Rig, config: Any,
+             frames: list[Frame]) -> tuple[list[float], list[float], list[str]]:
+    """Per frame after the first: the step's time minus the time inside its camera TrackerMIL,
+    that camera time, and every step's state."""
+    tracker.reset(rig, config)
+    timing = Timing(tracker._mil)
+    tracker._mil = timing
+    own, camera, states = [], [], []
+    for f in frames:
+        timing.ms = 0.0
+        ms, step = timed(partial(tracker.step, f))
+        states.append(step.state.value)
+        if f is not frames[0]:
+            own.append(ms - timing.ms)
+            camera.append(timing.ms)
+    return own, camera, states
 
 
 def main() -> None:
@@ -154,21 +174,8 @@ def main() -> None:
         stages["LRF MIL update"].append(timed(partial(lrf_mil.update, lrf_bgr))[0])
 
     # Whole steps, with the camera tracker's own time taken out.
-    own: list[float] = []
-    camera: list[float] = []
-    tracker = create("alg1")
-    assert isinstance(tracker, Alg1Tracker)
-    tracker.reset(rig, cfg)
-    timing = Timing(tracker._mil)
-    tracker._mil = timing  # type: ignore[assignment]
-    states = []
-    for f in frames:
-        timing.ms = 0.0
-        ms, step = timed(partial(tracker.step, f))
-        states.append(step.state.value)
-        if f is not frames[0]:
-            own.append(ms - timing.ms)
-            camera.append(timing.ms)
+    own, camera, states = own_work(create("alg1"), rig, cfg, frames)
+    fusion_own, _, fusion_states = own_work(create("fusion"), rig, FusionConfig(), frames)
     mil_tracker = create("mil")
     mil_tracker.reset(rig, MilConfig())
     mil_steps = [timed(partial(mil_tracker.step, f))[0] for f in frames][1:]
@@ -187,6 +194,11 @@ def main() -> None:
     r_lrf = own_ms / med["LRF MIL update"]
     print(f"ratio alg1 own work / camera TrackerMIL update: {r_cam:.3f} (target <= 0.3)")
     print(f"ratio alg1 own work / LRF TrackerMIL update:    {r_lrf:.3f} (target <= 0.3)")
+    f_ms = statistics.median(fusion_own)
+    print(f"  {'fusion step, own work (no camera MIL)':40s} {f_ms:8.2f}   states: "
+          + ", ".join(f"{s} {fusion_states.count(s)}" for s in sorted(set(fusion_states))))
+    print(f"ratio fusion own work / camera TrackerMIL update: "
+          f"{f_ms / med['camera MIL update']:.3f} (target <= 0.5)")
     print(f"config: n0_columns={cfg.n0_columns.value}, K={cfg.K}, "
           f"hist_stride_px={cfg.hist_stride_px}")
 

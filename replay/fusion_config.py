@@ -118,7 +118,7 @@ class FusionConfig:
     #: A cluster is person-like when it spans at most this (m) ...
     person_max_width_m: float = 0.6
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
-    leg_merge_m: float = 0.55
+    leg_merge_m: float = 0.8
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.

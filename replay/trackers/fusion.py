@@ -226,7 +226,7 @@ class FusionTracker:
             max_width_m=cfg.person_max_width_m, merge_m=cfg.leg_merge_m)
         dets = self._world(dets_l)
         if self._state == State.INIT:
-            return self._initialise(frame, bgr, dets)
+            return self._initialise(frame, bgr, dets, dets_l)
         dt = (frame.stamp_ns - self._stamp_ns) / 1e9
         self._stamp_ns = frame.stamp_ns
         c_tau = self._update_camera(bgr)
@@ -416,13 +416,19 @@ class FusionTracker:
 
     # ------------------------------------------------------------------ init
 
-    def _initialise(self, frame: Frame, bgr: ImageArray | None, dets: FloatArray) -> TrackStep:
+    def _initialise(self, frame: Frame, bgr: ImageArray | None, dets: FloatArray,
+                    dets_l: FloatArray) -> TrackStep:
+        """alg1's initialisation on the nearest object, moved to the person (both legs) it
+        belongs to when one is near; every other person-like cluster starts a track."""
         cfg = self._cfg
         self._stamp_ns = frame.stamp_ns
         centroid = nearest_object(frame.scan, cfg.init)
         if centroid is None:
             return TrackStep(frame.index, frame.stamp_ns, State.INIT,
                              camera_used=self._hs is not None)
+        person = nearest(centroid, dets_l, cfg.leg_merge_m)[0]
+        if person >= 0:
+            centroid = dets_l[person]
         assert self._img is not None
         self._odom = frame.pose is not None
         goal_a = round_px(laser_to_px(centroid, cfg.lrf))[0]
