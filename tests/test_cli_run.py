@@ -97,7 +97,7 @@ def test_no_path_replays_the_first_sample(tmp_path: Path) -> None:
     assert code == 0, out
     name = samples[0].stem if samples[0].is_file() else samples[0].name
     summary = json.loads((tmp_path / name / "summary.json").read_text())
-    assert set(summary["trackers"]) == {"alg1", "mil"}
+    assert set(summary["trackers"]) == {"alg1", "fusion", "mil"}
     assert summary["recording"]["frames"] > 0
 
 
