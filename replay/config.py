@@ -395,3 +395,4 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
     return apply_overrides(cfg, overrides)
 
 from replay import legs_config as legs_config  # noqa: E402  (registers [legs])
+from replay import fusion_config as fusion_config  # noqa: E402  registers [fusion]
