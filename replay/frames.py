@@ -27,6 +27,7 @@ from replay import decode
 from replay.config import Clock, FramesConfig, TopicsConfig
 from replay.errors import DecodeError, ReplayError, RoleError
 from replay.rig import Rig, Transform, load_profile
+from replay.scenario_meta import read_scenario_meta
 from replay.sources import Conn, Source, normalize_name, source_for
 from replay.types import CameraImage, FloatArray, Frame, Pose2D, Truth
 
@@ -103,6 +104,8 @@ class RecordingMeta:
     end_ns: int
     duration_s: float
     scan_count: int
+    #: A simulated recording's ``/sim/scenario`` metadata (``replay.scenario_meta``), else {}.
+    scenario: dict[str, Any] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- roles
@@ -403,11 +406,13 @@ class FrameStream:
         self.conns = {role: [c for c in src.readable() if c.topic == topic]
                       for role, topic in roles.as_dict().items() if topic}
         rig = self._rig()
+        scenario = read_scenario_meta(src)
         self.source.keep_only([c for role in self._stream_roles() for c in self.conns[role]])
         self.meta = RecordingMeta(
             path=self.path, name=self.path.stem if self.path.is_file() else self.path.name,
             format=src.format, roles=roles, rig=rig, start_ns=src.start_ns, end_ns=src.end_ns,
             duration_s=src.duration_s, scan_count=sum(c.count for c in self.conns["scan"]),
+            scenario=scenario,
         )
 
     def _stream_roles(self) -> list[str]:

@@ -245,7 +245,7 @@ def run_replay(
             summary = build_summary(
                 recording=path.resolve(), sha256=sha256, fmt=meta.format,
                 duration_s=meta.duration_s, frames=frames, trackers=entries, cfg=cfg,
-                window_s=(start_s, end_s), annotations=annotations,
+                window_s=(start_s, end_s), annotations=annotations, scenario=meta.scenario,
             )
             summary_path = run_dir / "summary.json"
             write_summary(summary_path, summary)

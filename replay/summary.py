@@ -54,6 +54,7 @@ def build_summary(
     cfg: ReplayConfig,
     window_s: tuple[float | None, float | None] = (None, None),
     annotations: Sequence[AnnotationEvent] = (),
+    scenario: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The whole summary; ``trackers`` maps a name to its :func:`tracker_entry`."""
     man = manifest(recording_sha256=sha256, config=cfg, seed=cfg.seed)
@@ -62,9 +63,12 @@ def build_summary(
     man["window_s"] = {"start": window_s[0], "end": window_s[1]}
     if annotations:
         man["annotations"] = {"path": str(sidecar_path(recording)), "events": len(annotations)}
+    rec: dict[str, Any] = {"path": str(recording), "sha256": sha256, "format": fmt,
+                           "duration_s": duration_s, "frames": frames}
+    if scenario:  # a simulated recording's /sim/scenario (replay.scenario_meta)
+        rec["scenario"] = dict(scenario)
     return jsonable({
-        "recording": {"path": str(recording), "sha256": sha256, "format": fmt,
-                      "duration_s": duration_s, "frames": frames},
+        "recording": rec,
         "trackers": dict(trackers),
         "manifest": man,
     })

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replay.sim.scenario import Person, Robot
+from replay.sim.scenario import SIT_S, Person, Posture, Robot
 from replay.types import FloatArray
 
 #: Heading is the direction of the route over +-this many metres, so corners turn smoothly.
@@ -24,6 +24,34 @@ HEADING_WINDOW_M = 0.3
 
 def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _ease(x: float) -> float:
+    """0 -> 1 smoothly (smoothstep) for x in [0, 1], clamped outside."""
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass(frozen=True)
+class Posing:
+    """What a person does during one stop: turn on the spot, maybe sit (see scenario.Stop)."""
+
+    start_s: float
+    end_s: float
+    turn_rad: float
+    turn_s: float
+    sit: bool
+
+    def at(self, t_s: float) -> tuple[float, float]:
+        """(heading offset in rad, sitting in [0, 1]) at ``t_s``."""
+        if not self.start_s < t_s < self.end_s:
+            return 0.0, 0.0
+        a, b, d = self.start_s, self.end_s, max(self.turn_s, 1e-9)
+        turn = self.turn_rad * min(_ease((t_s - a) / d), _ease((b - t_s) / d))
+        sit = 0.0
+        if self.sit:
+            sit = min(_ease((t_s - a - self.turn_s) / SIT_S), _ease((b - self.turn_s - t_s) / SIT_S))
+        return turn, sit
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,27 +98,72 @@ class Walk:
     hide_after_s: float  # time after which the person has left the scene (inf: never)
     speed_mps: float = 1.0
     stands: tuple[tuple[float, float, float], ...] = ()  # (from_s, to_s, at_m) after walking
+    speeds: tuple[tuple[float, float], ...] = ()  # (from_m, speed) changes along the route
+    posings: tuple[Posing, ...] = ()  # turns and sitting during stops
+    show_from_s: float = -math.inf  # time before which the person is not in the scene
 
     @staticmethod
-    def of(person: Person, route: Polyline | None = None) -> Walk:
+    def of(person: Person, route: Polyline | None = None, *,
+           start_s: float | None = None) -> Walk:
+        """The walk of ``person``; ``start_s`` overrides the person's own (may be negative: the
+        person is then already walking at t = 0)."""
         path = route if route is not None else Polyline.of(person.route)
         length = path.length_m
-        t, s = [0.0, person.start_s], [0.0, 0.0]
-        stands = []
+        start = person.start_s if start_s is None else start_s
+        t, s = ([0.0, start], [0.0, 0.0]) if start >= 0 else ([start], [0.0])
+        changes = tuple((c.at_m, c.speed_mps) for c in person.speeds)
+        stands, posings = [], []
+
+        def speed_at(at_m: float) -> float:
+            return next((v for m, v in reversed(changes) if m <= at_m), person.speed_mps)
+
+        def walk_to(to_m: float) -> None:
+            for m, _ in changes:
+                if s[-1] < m < to_m:
+                    t.append(t[-1] + (m - s[-1]) / speed_at(s[-1]))
+                    s.append(m)
+            t.append(t[-1] + (to_m - s[-1]) / speed_at(s[-1]))
+            s.append(to_m)
+
         for stop in sorted(person.stops, key=lambda st: st.at_m):
             at = min(stop.at_m, length)
             if at < s[-1]:
                 continue
-            t.append(t[-1] + (at - s[-1]) / person.speed_mps)
-            s.append(at)
+            walk_to(at)
             stands.append((t[-1], t[-1] + stop.duration_s, at))
+            if stop.turn_deg or stop.posture is Posture.SIT:
+                posings.append(Posing(t[-1], t[-1] + stop.duration_s, math.radians(stop.turn_deg),
+                                      stop.turn_s, stop.posture is Posture.SIT))
             t.append(t[-1] + stop.duration_s)
             s.append(at)
-        t.append(t[-1] + (length - s[-1]) / person.speed_mps)
-        s.append(length)
+        walk_to(length)
         stands.append((t[-1], math.inf, length))
         end = t[-1] if person.hide_at_end else math.inf
-        return Walk(path, np.asarray(t), np.asarray(s), end, person.speed_mps, tuple(stands))
+        show = start if person.hide_before_start else -math.inf
+        return Walk(path, np.asarray(t), np.asarray(s), end, person.speed_mps, tuple(stands),
+                    changes, tuple(posings), show)
+
+    def speed_at(self, at_m: float) -> float:
+        """The walking speed at ``at_m`` metres of the route."""
+        return next((v for m, v in reversed(self.speeds) if m <= at_m), self.speed_mps)
+
+    def t_at(self, s_m: float) -> float:
+        """The first time the person is ``s_m`` metres along the route (clamped to the walk)."""
+        ks, kt = self.knots_s, self.knots_t
+        i = int(np.searchsorted(ks, s_m, side="left"))
+        if i <= 0:
+            return float(kt[0])
+        if i >= len(ks):
+            return float(kt[-1])
+        a = (s_m - ks[i - 1]) / (ks[i] - ks[i - 1])
+        return float(kt[i - 1] + a * (kt[i] - kt[i - 1]))
+
+    def posing_at(self, t_s: float) -> tuple[float, float]:
+        """(heading offset, sitting) at ``t_s``: nonzero only while turning or seated."""
+        for p in self.posings:
+            if p.start_s < t_s < p.end_s:
+                return p.at(t_s)
+        return 0.0, 0.0
 
     def gait_at(self, t_s: float, stride_m: float,
                 feet_together: Sequence[float]) -> tuple[float, float]:
@@ -109,7 +182,7 @@ class Walk:
                 break
             phi0 = at_m / stride_m + extra
             delta = min((m - phi0) % 1.0 for m in feet_together) if feet_together else 0.0
-            closing_s = max(delta * stride_m / self.speed_mps, 0.2)
+            closing_s = max(delta * stride_m / self.speed_at(at_m), 0.2)
             done = min((min(t_s, stop) - start) / closing_s, 1.0)
             if t_s < stop:
                 return phi0 + delta * done, done
@@ -121,13 +194,31 @@ class Walk:
         return np.interp(np.asarray(t_s, dtype=np.float64), self.knots_t, self.knots_s)
 
     def visible(self, t_s: float) -> bool:
-        return t_s <= self.hide_after_s
+        return self.show_from_s <= t_s <= self.hide_after_s
 
     def pose(self, t_s: float) -> tuple[float, float, float]:
-        """(x, y, heading) of the route point the pelvis walks over at ``t_s``."""
+        """(x, y, heading) of the route point the pelvis walks over at ``t_s`` (the heading
+        turns with the person during a stop)."""
         s = float(self.s_at(t_s))
         xy = self.route.at(s)
-        return float(xy[0]), float(xy[1]), float(self.route.heading(s))
+        heading = float(self.route.heading(s))
+        if self.posings:
+            heading = wrap_angle(heading + self.posing_at(t_s)[0])
+        return float(xy[0]), float(xy[1]), heading
+
+
+def distractor_walks(people: Sequence[Person], target: Walk) -> tuple[Walk, ...]:
+    """The distractors' walks; one with ``meet`` starts so that it is ``meet.at_m`` along its
+    route when the target is ``meet.target_m`` along the target's (plus ``meet.offset_s``)."""
+    walks = []
+    for p in people:
+        if p.meet is None:
+            walks.append(Walk.of(p))
+            continue
+        own = Walk.of(p, start_s=0.0)
+        start = target.t_at(p.meet.target_m) + p.meet.offset_s - own.t_at(p.meet.at_m)
+        walks.append(Walk.of(p, start_s=start))
+    return tuple(walks)
 
 
 @dataclass(frozen=True, eq=False)

@@ -35,6 +35,12 @@ SKIRT_TOP_R_M, SKIRT_HEM_R_M = (0.19, 0.16), (0.38, 0.28)
 SKIRT_SEGMENTS = 24
 HIDDEN_XYZ = (500.0, 500.0, -50.0)
 RIGHT_LEG, LEFT_LEG = (3, 4, 5), (9, 10, 11)  # hip, knee, ankle
+#: Seated joint values (motion frame, Y-up): hips flexed 90 deg forward about the lateral z
+#: axis, knees bent 90 deg, ankles neutral. Checked on the humanoid: the thighs point forward
+#: and the shins hang down, feet about 0.45 m in front of the pelvis.
+SEATED = {3: (0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)), 9: (
+    0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)), 4: (-math.pi / 2,),
+    10: (-math.pi / 2,), 5: (0.0, 0.0, 0.0, 1.0), 11: (0.0, 0.0, 0.0, 1.0)}
 
 
 def _flexion(values: tuple[float, ...]) -> tuple[float, ...]:
@@ -113,6 +119,8 @@ class SimPerson:
         self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))
         self._swing: dict[float, tuple[tuple[int, ...], tuple[int, ...]]] = {}
         self.feet_together = self._feet_together()
+        self.sit_drop_m = 0.0
+        self.sit_drop_m = self._sit_drop()
 
     def _feet_together(self) -> tuple[float, ...]:
         """Phases (fractions of a cycle) where the ankles pass each other: where a person who
@@ -131,12 +139,24 @@ class SimPerson:
                        for k in phases}
         return tuple(k / n for k in phases)
 
+    def _sit_drop(self) -> float:
+        """How far the pelvis goes down when seated: the feet (lifted by the bent legs) back on
+        the floor."""
+        heights = []
+        for sit in (0.0, 1.0):
+            self.place(0.0, 0.0, 0.0, self.feet_together[0], 1.0, sit)
+            heights.append(min(self.p.getLinkState(self.body, link, physicsClientId=self.cid)[0][2]
+                               for link in FEET))
+        self.hide()
+        return max(heights[1] - heights[0], 0.0)
+
     def place(self, x: float, y: float, heading: float, phase: float,
-              stand: float = 0.0) -> tuple[float, float]:
+              stand: float = 0.0, sit: float = 0.0) -> tuple[float, float]:
         """Pose the body with the pelvis over route point (x, y) at walk ``phase`` (cycles).
 
         ``stand`` > 0 blends both legs towards the standing leg's bend (without its sideways
-        lean), so a person who stopped stands on both feet.
+        lean), so a person who stopped stands on both feet. ``sit`` > 0 blends on towards the
+        seated pose: legs at 90 deg, pelvis lowered by ``sit_drop_m``, upright.
 
         Returns the ground point under the pelvis (the truth), which includes the mocap's
         lateral sway.
@@ -152,6 +172,12 @@ class SimPerson:
                 upright = _flexion(joints[b])
                 joints[a] = _blend(joints[a], upright, stand)
                 joints[b] = _blend(joints[b], upright, stand)
+        root_z, root_q = pose.root_height_m, pose.root_xyzw
+        if sit > 0.0:
+            for joint, seated in SEATED.items():
+                joints[joint] = _blend(joints[joint], seated, sit)
+            root_z -= sit * self.sit_drop_m
+            root_q = _blend(root_q, (0.0, 0.0, 0.0, 1.0), sit)  # type: ignore[assignment]
         for joint, values in joints.items():
             p.resetJointStateMultiDof(self.body, joint, values, physicsClientId=self.cid)
         c, s = math.cos(heading), math.sin(heading)
@@ -159,8 +185,8 @@ class SimPerson:
         gx, gy = x + s * pose.root_lateral_m, y - c * pose.root_lateral_m
         yaw_q = p.getQuaternionFromEuler((0.0, 0.0, heading))
         _, q = p.multiplyTransforms((0, 0, 0), yaw_q, (0, 0, 0), self._upright)
-        _, q = p.multiplyTransforms((0, 0, 0), q, (0, 0, 0), pose.root_xyzw)
-        p.resetBasePositionAndOrientation(self.body, (gx, gy, pose.root_height_m), q,
+        _, q = p.multiplyTransforms((0, 0, 0), q, (0, 0, 0), root_q)
+        p.resetBasePositionAndOrientation(self.body, (gx, gy, root_z), q,
                                           physicsClientId=self.cid)
         if self.skirt is not None:
             p.resetBasePositionAndOrientation(self.skirt, (gx, gy, 0.0), yaw_q,
@@ -170,6 +196,14 @@ class SimPerson:
     def gait(self, walk: Walk, t_s: float) -> tuple[float, float]:
         """This body's (phase, stand) at ``t_s`` (its own stride and standing phases)."""
         return walk.gait_at(t_s, self.stride_m, self.feet_together)
+
+    def pose_at(self, walk: Walk, t_s: float) -> tuple[float, float, float]:
+        """Place the body as ``walk`` has it at ``t_s`` (walking, turning, seated); returns the
+        truth: the ground point under the pelvis and the heading."""
+        x, y, h = walk.pose(t_s)
+        sit = walk.posing_at(t_s)[1] if walk.posings else 0.0
+        gx, gy = self.place(x, y, h, *self.gait(walk, t_s), sit=sit)
+        return gx, gy, h
 
     def hide(self) -> None:
         for body in (self.body, self.skirt):

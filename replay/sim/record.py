@@ -21,10 +21,11 @@ import numpy as np
 
 from replay.errors import ScenarioError
 from replay.rig import BODY_FROM_OPTICAL, Rig, Transform, load_profile
+from replay.scenario_meta import SCENARIO_TOPIC, encode_scenario_meta
 from replay.sim.mocap import WalkCycle
-from replay.sim.motion import LiveTrack, RobotTrack, Walk, follow, robot_start
+from replay.sim.motion import LiveTrack, RobotTrack, Walk, distractor_walks, follow, robot_start
 from replay.sim.person import SimPerson
-from replay.sim.scenario import ImageEncoding, Scenario
+from replay.sim.scenario import ImageEncoding, Scenario, scenario_meta, vary_scenario
 from replay.sim.sensors import CameraSensor, LaserModel, base_in_odom
 from replay.sim.world import SimWorld
 from replay.types import CameraImage, Frame, Pose2D, Scan
@@ -98,7 +99,7 @@ def plan(sc: Scenario, duration_s: float) -> Plan:
         robot = follow(target, sc.robot, duration_s)
     else:
         robot = LiveTrack(sc.robot, robot_start(target.route, sc.robot))
-    return Plan(target, tuple(Walk.of(p) for p in sc.people), robot)
+    return Plan(target, distractor_walks(sc.people, target), robot)
 
 
 class ClosedLoop:
@@ -154,7 +155,7 @@ class Simulation:
     """The scene for one scenario; samples sensors at any time (used by ``simulate`` and tests)."""
 
     def __init__(self, sc: Scenario, *, duration_s: float | None = None) -> None:
-        self.sc = sc
+        self.sc = sc = vary_scenario(sc)
         self.duration_s = min(sc.duration_s, duration_s) if duration_s else sc.duration_s
         self.rig = load_profile(sc.rig)
         self.plan = plan(sc, self.duration_s)
@@ -184,16 +185,14 @@ class Simulation:
         still in the scene."""
         if self._posed_at == t_s:
             return self._truth
-        x, y, h = self.plan.target.pose(t_s)
-        gx, gy = self.target.place(x, y, h, *self.target.gait(self.plan.target, t_s))
+        target = self.target.pose_at(self.plan.target, t_s)
         others = []
         for walk, body in zip(self.plan.people, self.others, strict=True):
             if not walk.visible(t_s):
                 body.hide()
                 continue
-            ox, oy, oh = walk.pose(t_s)
-            others.append((*body.place(ox, oy, oh, *body.gait(walk, t_s)), oh))
-        self._posed_at, self._truth = t_s, ((gx, gy, h), others)
+            others.append(body.pose_at(walk, t_s))
+        self._posed_at, self._truth = t_s, (target, others)
         return self._truth
 
     def base_pose(self, t_s: float) -> Transform:
@@ -257,6 +256,10 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
         w.write(TF_STATIC, delay_ns, m.tf([
             (0, parent, child, tf.translation.tolist(), quat_from_matrix(tf.rotation))
             for parent, child, tf in static_transforms(rig)]))
+        if sc.group:  # what the recording is, for scoring by group (replay.scenario_meta)
+            w.add_topic(SCENARIO_TOPIC, "std_msgs/msg/String")
+            w.write(SCENARIO_TOPIC, delay_ns, m.store.types["std_msgs/msg/String"](
+                data=encode_scenario_meta(scenario_meta(sc, sim.sc))))
         lz = sim.laser
         loop = sim.closed_loop()
         for stamp, kind in events(sc, sim.duration_s):

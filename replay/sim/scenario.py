@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import re
 import tomllib
 import types
 import typing
@@ -22,6 +23,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from replay.config import read_toml
 from replay.errors import ScenarioError
@@ -119,12 +122,61 @@ class Colors:
     shoes: RGBA = (0.12, 0.10, 0.10, 1.0)
 
 
+class Posture(enum.StrEnum):
+    """How a person spends a stop."""
+
+    STAND = "stand"
+    SIT = "sit"  # sit down (hips and knees at 90 deg, pelvis lowered) and stand up again
+
+
+#: Turning on the spot during a stop, in degrees per second (180 deg take 1.5 s).
+TURN_RATE_DEG_S = 120.0
+#: Sitting down (and standing up) takes this long.
+SIT_S = 1.2
+
+
 @dataclass(frozen=True)
 class Stop:
-    """Stand still for ``duration_s`` once ``at_m`` metres of the route are walked."""
+    """Stand still for ``duration_s`` once ``at_m`` metres of the route are walked.
+
+    During the stop the person first turns on the spot by ``turn_deg`` (positive: to the left,
+    at TURN_RATE_DEG_S), then sits down if ``posture`` is ``sit`` (over SIT_S); at the end they
+    stand up and turn back before walking on, all within ``duration_s``.
+    """
 
     at_m: float
     duration_s: float
+    turn_deg: float = 0.0
+    posture: Posture = Posture.STAND
+
+    @property
+    def turn_s(self) -> float:
+        return abs(self.turn_deg) / TURN_RATE_DEG_S
+
+    @property
+    def min_duration_s(self) -> float:
+        """Turning there and back, and sitting down and up, must fit into the stop."""
+        return 2 * self.turn_s + (2 * SIT_S if self.posture is Posture.SIT else 0.0)
+
+
+@dataclass(frozen=True)
+class SpeedChange:
+    """Walk at ``speed_mps`` from ``at_m`` metres of the route on (until the next change)."""
+
+    at_m: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class Meet:
+    """Time a distractor by the target's progress instead of the clock: the distractor is
+    ``at_m`` metres along its own route when the target is ``target_m`` metres along the
+    target's, plus ``offset_s`` seconds. So a crossing stays between robot and target whatever
+    the target's speed, start gap or stops."""
+
+    target_m: float
+    at_m: float = 0.0
+    offset_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -132,8 +184,10 @@ class Person:
     """A walking person: a route of waypoints walked at ``speed_mps`` (kinematic, mocap legs).
 
     ``start_s`` is when the person starts walking (before that they stand at the first
-    waypoint). A distractor whose ``hide_at_end`` is true leaves the scene at its last waypoint
-    (and ``/ground_truth/others``); the target always stays.
+    waypoint); a distractor may instead be timed by the target's progress (``meet``). A
+    distractor whose ``hide_at_end`` is true leaves the scene at its last waypoint (and
+    ``/ground_truth/others``), one whose ``hide_before_start`` is true enters it only when it
+    starts walking; the target always stays. ``speeds`` change the speed along the route.
     """
 
     route: tuple[XY, ...] = ()
@@ -144,6 +198,16 @@ class Person:
     start_s: float = 0.0
     hide_at_end: bool = True
     height_m: float = 1.7
+    speeds: tuple[SpeedChange, ...] = ()
+    meet: Meet | None = None
+    hide_before_start: bool = False
+
+    def scaled(self, factor: float) -> Person:
+        """This person walking ``factor`` times as fast everywhere."""
+        return dataclasses.replace(
+            self, speed_mps=self.speed_mps * factor,
+            speeds=tuple(dataclasses.replace(c, speed_mps=c.speed_mps * factor)
+                         for c in self.speeds))
 
 
 @dataclass(frozen=True)
@@ -205,8 +269,26 @@ class Odometry:
 
 
 @dataclass(frozen=True)
+class Vary:
+    """Seeded variation across the runs of a scenario (drawn from the scenario's ``seed``).
+
+    Each range is ``[low, high]`` (uniform); omitted ranges do not vary. ``start_gap_m`` sets the
+    robot's start gap, ``speed_factor`` scales every person's speeds (so a look-alike stays
+    alongside), ``start_s`` shifts each distractor's start (one draw per distractor, added to
+    ``start_s`` or to ``meet.offset_s``), and ``route_jitter_m`` moves the target's inner
+    waypoints by up to that much in x and y.
+    """
+
+    start_gap_m: tuple[float, float] | None = None
+    speed_factor: tuple[float, float] | None = None
+    start_s: tuple[float, float] | None = None
+    route_jitter_m: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """One simulated recording."""
+    """One simulated recording. ``group`` names the family of hard cases it belongs to; it is
+    written into the recording (``/sim/scenario``) so that scoring can group by it."""
 
     name: str = "scenario"
     duration_s: float = 60.0
@@ -221,6 +303,8 @@ class Scenario:
     laser: Laser = field(default_factory=Laser)
     camera: Camera = field(default_factory=Camera)
     odom: Odometry = field(default_factory=Odometry)
+    group: str = ""
+    vary: Vary = field(default_factory=Vary)
 
 
 #: The Fig. 1e route (38 m): along the corridor, left through the lab door, round the lab.
@@ -247,18 +331,65 @@ def builtin_scenario(name: str) -> Scenario:
     return scenario_from_dict(doc, origin=f"scenarios/{name}.toml")
 
 
-def builtin_names() -> list[str]:
+def builtin_names(under: str = "") -> list[str]:
+    """Names of the shipped scenarios (``under="hard"``: the hard suite's, as ``hard/<case>``)."""
     root = resources.files("replay.sim").joinpath("scenarios")
-    return sorted(e.name[:-5] for e in root.iterdir() if e.name.endswith(".toml"))
+    if under:
+        root = root.joinpath(under)
+    prefix = f"{under}/" if under else ""
+    return sorted(prefix + e.name[:-5] for e in root.iterdir() if e.name.endswith(".toml"))
 
 
 def scenario_from_dict(doc: dict[str, Any], *, origin: str | Path = "scenario") -> Scenario:
     """Build a Scenario from a parsed TOML mapping, then check the values that need context."""
     sc = _build(Scenario, doc, origin, "")
-    _check(sc, origin)
     if not sc.target.route:
         sc = dataclasses.replace(sc, target=dataclasses.replace(sc.target, route=FIG1E_ROUTE))
+    _check(sc, origin)
     return sc
+
+
+def case_name(name: str) -> str:
+    """A recording's scenario without the run's seed suffix (``crossing_ltr_s002`` ->
+    ``crossing_ltr``), as ``replay sim --runs`` and the suites name runs."""
+    return re.sub(r"_s\d+$", "", name) or name
+
+
+def scenario_meta(case: Scenario, varied: Scenario) -> dict[str, Any]:
+    """What ``/sim/scenario`` says about a run (``replay.scenario_meta``): ``case`` as given,
+    ``varied`` after its ``[vary]`` draws."""
+    return {"name": case_name(case.name), "recording": case.name, "group": case.group,
+            "seed": case.seed, "speed_mps": case.target.speed_mps,
+            "walk_speed_mps": varied.target.speed_mps, "clothing": case.target.clothing.value,
+            "start_gap_m": varied.robot.start_gap_m}
+
+
+def vary_scenario(sc: Scenario) -> Scenario:
+    """The scenario with its ``[vary]`` table drawn from its seed (and removed); unchanged when
+    it has none. The draws come from their own stream, apart from the sensor noise's."""
+    v = sc.vary
+    if v == Vary():
+        return sc
+    rng = np.random.default_rng([sc.seed, 2])
+    robot, target, people = sc.robot, sc.target, list(sc.people)
+    if v.start_gap_m is not None:
+        robot = dataclasses.replace(robot, start_gap_m=float(rng.uniform(*v.start_gap_m)))
+    if v.speed_factor is not None:
+        k = float(rng.uniform(*v.speed_factor))
+        target, people = target.scaled(k), [p.scaled(k) for p in people]
+    if v.start_s is not None:
+        for i, p in enumerate(people):
+            dt = float(rng.uniform(*v.start_s))
+            people[i] = (dataclasses.replace(p, start_s=max(p.start_s + dt, 0.0)) if p.meet is None
+                         else dataclasses.replace(p, meet=dataclasses.replace(
+                             p.meet, offset_s=p.meet.offset_s + dt)))
+    if v.route_jitter_m > 0:
+        route = list(target.route)
+        for i in range(1, len(route) - 1):
+            dx, dy = rng.uniform(-v.route_jitter_m, v.route_jitter_m, 2)
+            route[i] = (route[i][0] + float(dx), route[i][1] + float(dy))
+        target = dataclasses.replace(target, route=tuple(route))
+    return dataclasses.replace(sc, robot=robot, target=target, people=tuple(people), vary=Vary())
 
 
 def _err(origin: str | Path, key: str, reason: str) -> ScenarioError:
@@ -342,6 +473,30 @@ def _check_person(p: Person, origin: str | Path, key: str, *, need_route: bool) 
     for i, s in enumerate(p.stops):
         _positive(origin, f"{key}.stops[{i}].at_m", s.at_m, allow_zero=True)
         _positive(origin, f"{key}.stops[{i}].duration_s", s.duration_s)
+        if not -180.0 <= s.turn_deg <= 180.0:
+            raise _err(origin, f"{key}.stops[{i}].turn_deg", f"must be in [-180, 180], got "
+                       f"{s.turn_deg}")
+        if s.duration_s < s.min_duration_s:
+            raise _err(origin, f"{key}.stops[{i}].duration_s", f"must be >= "
+                       f"{s.min_duration_s:.2f} s to turn and sit there and back, got "
+                       f"{s.duration_s}")
+        if s.posture is Posture.SIT and p.clothing is Clothing.SKIRT:
+            raise _err(origin, f"{key}.stops[{i}].posture", "sitting is modelled in trousers only")
+    last = -1.0
+    for i, c in enumerate(p.speeds):
+        _positive(origin, f"{key}.speeds[{i}].at_m", c.at_m, allow_zero=True)
+        _positive(origin, f"{key}.speeds[{i}].speed_mps", c.speed_mps)
+        if c.at_m <= last:
+            raise _err(origin, f"{key}.speeds[{i}].at_m", "must increase along the list")
+        last = c.at_m
+    length = _length(p.route)
+    if p.meet is not None:
+        if p.start_s > 0:
+            raise _err(origin, f"{key}.meet", "give start_s or meet, not both")
+        _positive(origin, f"{key}.meet.target_m", p.meet.target_m, allow_zero=True)
+        if not 0.0 <= p.meet.at_m <= length:
+            raise _err(origin, f"{key}.meet.at_m", f"must be in [0, {length:.2f}] (the route's "
+                       f"length), got {p.meet.at_m}")
     for part in ("top", "bottom", "skin", "shoes"):
         rgba = getattr(p.colors, part)
         if any(not 0.0 <= c <= 1.0 for c in rgba):
@@ -356,8 +511,17 @@ def _check(sc: Scenario, origin: str | Path) -> None:
     if sc.world.preset not in ("fig1e", "none"):
         raise _err(origin, "world.preset", f"{sc.world.preset!r} is not one of fig1e, none")
     _check_person(sc.target, origin, "target", need_route=False)
+    if sc.target.meet is not None:
+        raise _err(origin, "target.meet", "only distractors are timed by the target")
+    target_m = _length(sc.target.route)
     for i, person in enumerate(sc.people):
         _check_person(person, origin, f"people[{i}]", need_route=True)
+        if person.meet is not None and person.meet.target_m > target_m:
+            raise _err(origin, f"people[{i}].meet.target_m", f"must be at most the target's "
+                       f"route length {target_m:.2f}, got {person.meet.target_m}")
+    if any(c in sc.group for c in "/\\") or sc.group != sc.group.strip():
+        raise _err(origin, "group", f"must be a plain name, got {sc.group!r}")
+    _check_vary(sc.vary, origin)
     r = sc.robot
     for name in ("radius_m", "height_m", "max_v_mps", "max_w_radps", "max_accel_mps2",
                  "follow_distance_m"):
@@ -389,8 +553,29 @@ def _check(sc: Scenario, origin: str | Path) -> None:
             raise _err(origin, f"world.walls[{i}]", "start and end are the same point")
 
 
+def _length(route: tuple[XY, ...]) -> float:
+    return sum(math.dist(a, b) for a, b in zip(route, route[1:], strict=False))
+
+
+def _check_vary(v: Vary, origin: str | Path) -> None:
+    limits = {"start_gap_m": (0.2, 1.8), "speed_factor": (1e-3, math.inf),
+              "start_s": (-math.inf, math.inf)}
+    for name, (lo, hi) in limits.items():
+        rng: tuple[float, float] | None = getattr(v, name)
+        if rng is None:
+            continue
+        if rng[0] > rng[1]:
+            raise _err(origin, f"vary.{name}", f"low must not exceed high, got {list(rng)}")
+        if rng[0] < lo or rng[1] > hi:
+            raise _err(origin, f"vary.{name}", f"must lie in [{lo:g}, {hi:g}], got {list(rng)}")
+    _positive(origin, "vary.route_jitter_m", v.route_jitter_m, allow_zero=True)
+
+
 __all__ = [
-    "FIG1E_ROUTE", "Camera", "Clothing", "Colors", "Door", "Furniture", "FurnitureKind",
-    "ImageEncoding", "Laser", "Odometry", "OutputFormat", "Person", "Robot", "Scenario", "Stop",
-    "Wall", "World", "builtin_names", "builtin_scenario", "load_scenario", "scenario_from_dict",
+    "FIG1E_ROUTE", "SIT_S", "TURN_RATE_DEG_S", "Camera", "Clothing", "Colors", "Door",
+    "Furniture", "FurnitureKind", "ImageEncoding", "Laser", "Meet", "Odometry", "OutputFormat",
+    "Person", "Posture", "Robot", "Scenario", "SpeedChange", "Stop", "Vary", "Wall", "World",
+    "builtin_names", "builtin_scenario", "case_name", "load_scenario", "scenario_from_dict",
+    "scenario_meta",
+    "vary_scenario",
 ]
