@@ -156,7 +156,8 @@ def recording_name(path: Path) -> str:
 
 
 def group_fields(name: str, summary: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """``speed``, ``clothing``, ``scenario`` as ``replay score`` groups them, plus ``speed_mps``."""
+    """``speed``, ``clothing``, ``scenario``, ``group`` as ``replay score`` groups them, plus
+    ``speed_mps``."""
     from replay.corpus import group_keys
 
     groups: dict[str, Any] = dict(group_keys(name, summary or {}))

@@ -14,6 +14,8 @@ Groups (``group_by``):
   ``skirt``, ``dress``, ``pants``), else ``unknown``.
 * ``scenario``: ``recording.scenario.name``, else the name without a leading index (``01_``) and
   a trailing seed (``_s003``).
+* ``group``: ``recording.scenario.group`` (the hard suite's families of cases, written into the
+  recording by the simulator: ``replay.scenario_meta``), else the ``scenario``.
 * none: one group, ``all``.
 
 The JSON of ``replay score --json`` (schema ``replay.score/1``)::
@@ -28,8 +30,8 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
       },
       "runs": [                                    # one row per recording and tracker
         {"recording": "paper_trousers_v0.5_s003", "run_dir": "...", "recording_path": "...",
-         "tracker": "mil", "group": "0.5", "speed": "0.5", "clothing": "trousers",
-         "scenario": "paper_trousers_v0.5", "scored": true, "source": "truth", "note": "",
+         "tracker": "mil", "speed": "0.5", "clothing": "trousers",
+         "scenario": "paper_trousers_v0.5", "group": "paper_trousers_v0.5", "scored": true, "source": "truth", "note": "",
          "ended_by": "false_positive", "end_stamp_ns": 1, "end_s": 12.3, "l_m": 6.1,
          "L_m": 38.0, "robot_m": 5.9, "fp": 1, "duration_s": 76.0, "target_speed_mps": 0.5,
          "disagreements": 0, ...the continuous metrics of DESIGN 7.2...}
@@ -68,7 +70,7 @@ from replay.scoring import effective_classes, mu, score_run
 log = logging.getLogger("replay.corpus")
 
 SCHEMA = "replay.score/1"
-GROUP_BYS = ("speed", "clothing", "scenario")
+GROUP_BYS = ("speed", "clothing", "scenario", "group")
 CLOTHING_WORDS = ("trousers", "skirt", "dress", "pants")
 RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
 #: Columns kept per frame for the report's plots.
@@ -194,7 +196,7 @@ def _scenario_meta(summary: Mapping[str, Any]) -> Mapping[str, Any]:
 
 def group_keys(name: str, summary: Mapping[str, Any],
                measured_speed_mps: float | None = None) -> dict[str, str]:
-    """``speed``, ``clothing`` and ``scenario`` of a run (see the module docstring)."""
+    """``speed``, ``clothing``, ``scenario`` and ``group`` of a run (see the module docstring)."""
     meta = _scenario_meta(summary)
     speed: str | None = None
     t = meta.get("target")
@@ -216,7 +218,9 @@ def group_keys(name: str, summary: Mapping[str, Any],
     scenario = meta.get("name") if isinstance(meta.get("name"), str) else None
     if not scenario:
         scenario = re.sub(r"_s\d+$", "", re.sub(r"^\d+_", "", name)) or name
-    return {"speed": speed or "unknown", "clothing": clothing or "unknown", "scenario": scenario}
+    group = meta.get("group") if isinstance(meta.get("group"), str) else None
+    return {"speed": speed or "unknown", "clothing": clothing or "unknown", "scenario": scenario,
+            "group": group or scenario}
 
 
 # --------------------------------------------------------------------------- scoring

@@ -90,10 +90,9 @@ def test_shipped_scenarios_load_and_the_hard_suite_has_every_case() -> None:
     names = builtin_names()
     for name in names:
         builtin_scenario(name)
-    cases = {sc.name for sc in suite("hard")}
-    assert cases == {f"{n}_s000" for n in ("hard_alongside", "hard_crossing", "hard_furniture",
-                                           "hard_narrow_door", "hard_near_walls",
-                                           "hard_sharp_turns", "hard_stop_and_go")}
+    cases = {sc.name for sc in suite("hard", runs=1)}
+    assert cases == {f"{n.split('/')[1]}_s000" for n in builtin_names("hard")}
+    assert len(cases) >= 12
     for path in sorted(Path(__file__).parents[1].glob("recordings/scenarios/*.toml")):
         assert load_scenario(path).name == path.stem
 

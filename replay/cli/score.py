@@ -24,6 +24,7 @@ class GroupBy(enum.StrEnum):
     SPEED = "speed"
     CLOTHING = "clothing"
     SCENARIO = "scenario"
+    GROUP = "group"
 
 
 PathsArg = Annotated[list[Path], typer.Argument(
@@ -77,7 +78,8 @@ def score(
     paths: PathsArg,
     tracker: TrackerOpt = None,
     group_by: Annotated[GroupBy | None, typer.Option(
-        "--group-by", help="Group by speed, clothing or scenario.", show_default=False)] = None,
+        "--group-by", help="Group by speed, clothing, scenario or group (the hard suite's).",
+        show_default=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the score JSON.")] = False,
     as_csv: Annotated[bool, typer.Option(
         "--csv", help="Print the per-group table as CSV (with --runs: the per-run rows).")] = False,
@@ -122,7 +124,8 @@ def report(
     out: Annotated[Path, typer.Option("--out", help="Folder for the tables and plots.")],
     tracker: TrackerOpt = None,
     group_by: Annotated[GroupBy | None, typer.Option(
-        "--group-by", help="Group runs by speed (default), clothing or scenario.")] = GroupBy.SPEED,
+        "--group-by", help="Group runs by speed (default), clothing, scenario or group.")
+        ] = GroupBy.SPEED,
     paper_reference: Annotated[bool, typer.Option(
         "--paper-reference", help="Add the paper's own Table 1 as reference columns.")] = False,
     bootstrap: Annotated[int, typer.Option(

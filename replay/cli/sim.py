@@ -43,10 +43,12 @@ def register(app: typer.Typer) -> None:
         out: Annotated[Path, typer.Option("--out", help="Folder for the recordings.")] = Path(
             "recordings"),
         suite: Annotated[str | None, typer.Option(
-            "--suite", help="paper (speed x clothing, --runs each) or hard (one per case).")
+            "--suite", help="paper (speed x clothing, --runs each) or hard (--runs per case, "
+            "default 3).")
         ] = None,
-        runs: Annotated[int, typer.Option("--runs", min=1, help=(
-            "Recordings per scenario; for paper, per speed x clothing combination."))] = 1,
+        runs: Annotated[int | None, typer.Option("--runs", min=1, help=(
+            "Recordings per scenario (default 1; 3 per hard case); for paper, per speed x "
+            "clothing combination."), show_default=False)] = None,
         seed: Annotated[int | None, typer.Option("--seed", help="Seed (of the first run).")] = None,
         duration_s: Annotated[float | None, typer.Option(
             "--duration-s", min=0.1, help="Cut every scenario short (seconds).")] = None,
@@ -75,9 +77,9 @@ def register(app: typer.Typer) -> None:
             assert scenario is not None
             base = load_scenario(scenario)
             first = base.seed if seed is None else seed
-            scenarios = [base] if runs == 1 and seed is None else [
+            scenarios = [base] if (runs or 1) == 1 and seed is None else [
                 dataclasses.replace(base, seed=first + i, name=f"{base.name}_s{first + i:03d}")
-                for i in range(runs)]
+                for i in range(runs or 1)]
         scenarios = [_override(sc, fmt, camera_hz, follow) for sc in scenarios]
         console = Console(stderr=True)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),

@@ -6,8 +6,16 @@
   perturbation of the route's inner waypoints (+-0.15 m, uniform). A run lasts the whole
   walk plus 5 s (at most the base scenario's ``duration_s``). Names read
   ``paper_trousers_v0.5_s003``.
-- ``hard``: one recording per shipped ``hard_*.toml`` scenario (seed ``seed + i`` for run ``i``);
-  names read ``hard_crossing_s000``.
+- ``hard`` (the paper's future work, docs/scenarios.md has the table of cases): the shipped
+  ``scenarios/hard/*.toml``, about 24 cases in 10 groups (look-alikes, crossings, oncoming
+  people, leg-like furniture, chairs, walls and doors, stop/turn/sit, occlusion, clothing the
+  colour of the walls, speeds). ``runs`` recordings per case (default HARD_RUNS), run ``i``
+  with seed ``seed + i``, which also draws each case's ``[vary]`` table (start gap, speed,
+  timing); names read ``crossing_ltr_s000``. Every case names its ``group``, which the
+  recording carries, so ``replay score --group-by group`` groups the suite.
+
+The seven single-file ``hard_*.toml`` scenarios at the top of ``scenarios/`` are the first
+hard examples (``replay sim replay/sim/scenarios/hard_crossing.toml``); they are not the suite.
 """
 
 from __future__ import annotations
@@ -21,6 +29,8 @@ import numpy as np
 from replay.sim.scenario import Clothing, Colors, Scenario, builtin_names, builtin_scenario
 
 PAPER_SPEEDS_MPS = (0.5, 0.9)
+#: Recordings per hard case when ``runs`` is not given.
+HARD_RUNS = 3
 PAPER_CLOTHING = (Clothing.TROUSERS, Clothing.SKIRT)
 ROUTE_JITTER_M = 0.15
 #: A paper run lasts the walk along the whole route plus this (the person stands at the end).
@@ -56,17 +66,23 @@ def _route_length(route: list[tuple[float, float]]) -> float:
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
-def suite(name: Suite | str, *, runs: int = 1, seed: int = 0) -> Iterator[Scenario]:
-    """The scenarios of a suite, in a stable order."""
+def hard_cases() -> list[Scenario]:
+    """The hard suite's cases (one scenario each), ordered by group, then name."""
+    cases = [builtin_scenario(n) for n in builtin_names("hard")]
+    return sorted(cases, key=lambda sc: (sc.group, sc.name))
+
+
+def suite(name: Suite | str, *, runs: int | None = None, seed: int = 0) -> Iterator[Scenario]:
+    """The scenarios of a suite, in a stable order (``runs``: 1 per paper combination and
+    HARD_RUNS per hard case unless given)."""
     which = Suite(name)
     if which is Suite.PAPER:
         base = builtin_scenario("paper")
         for speed in PAPER_SPEEDS_MPS:
             for clothing in PAPER_CLOTHING:
-                for i in range(runs):
+                for i in range(1 if runs is None else runs):
                     yield paper_variant(base, speed, clothing, seed + i)
         return
-    for case in (n for n in builtin_names() if n.startswith("hard_")):
-        sc = builtin_scenario(case)
-        for i in range(runs):
-            yield dataclasses.replace(sc, seed=seed + i, name=f"{case}_s{seed + i:03d}")
+    for sc in hard_cases():
+        for i in range(HARD_RUNS if runs is None else runs):
+            yield dataclasses.replace(sc, seed=seed + i, name=f"{sc.name}_s{seed + i:03d}")
