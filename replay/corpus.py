@@ -31,7 +31,8 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
       "runs": [                                    # one row per recording and tracker
         {"recording": "paper_trousers_v0.5_s003", "run_dir": "...", "recording_path": "...",
          "tracker": "mil", "speed": "0.5", "clothing": "trousers",
-         "scenario": "paper_trousers_v0.5", "group": "paper_trousers_v0.5", "scored": true, "source": "truth", "note": "",
+         "scenario": "paper_trousers_v0.5", "group": "paper_trousers_v0.5", "scored": true,
+         "source": "truth", "note": "",
          "ended_by": "false_positive", "end_stamp_ns": 1, "end_s": 12.3, "l_m": 6.1,
          "L_m": 38.0, "robot_m": 5.9, "fp": 1, "duration_s": 76.0, "target_speed_mps": 0.5,
          "disagreements": 0, ...the continuous metrics of DESIGN 7.2...}

@@ -61,10 +61,13 @@ def test_the_hard_suite_has_many_cases_in_groups_with_several_seeds() -> None:
     assert {"lookalike", "crossing", "oncoming", "leg_obstacles", "chairs", "walls_doors",
             "stop_turn_sit", "occlusion", "wall_colours", "speed"} <= set(groups)
     runs = list(suite("hard", seed=4))
-    assert len(runs) == HARD_RUNS * len(cases) and HARD_RUNS >= 3
-    assert runs[0].name.endswith("_s004") and runs[1].name.endswith("_s005")
+    assert len(runs) == HARD_RUNS * len(cases)
+    assert HARD_RUNS >= 3
+    assert runs[0].name.endswith("_s004")
+    assert runs[1].name.endswith("_s005")
     speeds = {round(Walk.of(sc.target).speed_mps, 3) for sc in cases if sc.group == "speed"}
-    assert min(speeds) <= 0.3 and max(speeds) >= 1.2
+    assert min(speeds) <= 0.3
+    assert max(speeds) >= 1.2
 
 
 def test_vary_draws_start_gap_speed_and_timing_per_seed() -> None:
@@ -76,7 +79,8 @@ def test_vary_draws_start_gap_speed_and_timing_per_seed() -> None:
     k = a.target.speed_mps / base.target.speed_mps
     assert 0.9 <= k <= 1.1
     assert a.people[0].speed_mps == pytest.approx(base.people[0].speed_mps * k)
-    assert a.people[0].meet is not None and -0.2 <= a.people[0].meet.offset_s <= 0.2
+    assert a.people[0].meet is not None
+    assert -0.2 <= a.people[0].meet.offset_s <= 0.2
     assert vary_scenario(a) == a  # drawn once: the varied scenario has no [vary] left
     paper = builtin_scenario("paper")
     assert vary_scenario(paper) is paper
@@ -95,7 +99,8 @@ def test_speed_changes_and_meet_timing_by_hand() -> None:
     assert float(walk.s_at(5.0)) == 0.0
     assert float(walk.s_at(5.5)) == pytest.approx(0.5)
     assert float(walk.s_at(6.0)) == pytest.approx(1.0)
-    assert not walk.visible(4.9) and walk.visible(5.1)
+    assert not walk.visible(4.9)
+    assert walk.visible(5.1)
 
 
 @pytest.mark.parametrize(("text", "needle"), [
@@ -202,7 +207,8 @@ def test_sitting_lowers_the_body_and_changes_the_scan() -> None:
         walking = _target_hits(sim, walking_t)
         (wx, wy, _), _ = sim.pose_people(walking_t)
         seated = _target_hits(sim, seated_t)
-        assert len(walking) >= 5 and len(seated) >= 5
+        assert len(walking) >= 5
+        assert len(seated) >= 5
         # walking: the feet are around the pelvis; seated: the shins are 0.4 m in front of it
         assert np.linalg.norm(walking.mean(axis=0) - (wx, wy)) < 0.25
         ahead = (seated - (gx, gy)) @ np.array([math.cos(h_sit), math.sin(h_sit)])
@@ -262,7 +268,8 @@ def test_the_group_survives_recording_scoring_and_a_rename(tmp_path: Path,
     shutil.move(made, renamed)
     meta = _ids(renamed)
     assert (meta["group"], meta["name"], meta["seed"]) == ("crossing", "crossing_left_to_right", 1)
-    assert meta["speed_mps"] == 0.7 and meta["walk_speed_mps"] != 0.7  # varied by seed 1
+    assert meta["speed_mps"] == 0.7
+    assert meta["walk_speed_mps"] != 0.7
     runs = tmp_path / "runs"
     run_replay(renamed, ["alg1"], ReplayConfig(), out_dir=runs, sinks=(), isolate=False)
     summary = json.loads((runs / "field_day" / "summary.json").read_text())

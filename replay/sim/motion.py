@@ -50,7 +50,8 @@ class Posing:
         turn = self.turn_rad * min(_ease((t_s - a) / d), _ease((b - t_s) / d))
         sit = 0.0
         if self.sit:
-            sit = min(_ease((t_s - a - self.turn_s) / SIT_S), _ease((b - self.turn_s - t_s) / SIT_S))
+            down, up = t_s - a - self.turn_s, b - self.turn_s - t_s
+            sit = min(_ease(down / SIT_S), _ease(up / SIT_S))
         return turn, sit
 
 

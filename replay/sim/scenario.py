@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import itertools
 import math
 import re
 import tomllib
@@ -554,7 +555,7 @@ def _check(sc: Scenario, origin: str | Path) -> None:
 
 
 def _length(route: tuple[XY, ...]) -> float:
-    return sum(math.dist(a, b) for a, b in zip(route, route[1:], strict=False))
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(route))
 
 
 def _check_vary(v: Vary, origin: str | Path) -> None:
