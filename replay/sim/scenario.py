@@ -20,6 +20,7 @@ import re
 import tomllib
 import types
 import typing
+import zlib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -367,11 +368,12 @@ def scenario_meta(case: Scenario, varied: Scenario) -> dict[str, Any]:
 
 def vary_scenario(sc: Scenario) -> Scenario:
     """The scenario with its ``[vary]`` table drawn from its seed (and removed); unchanged when
-    it has none. The draws come from their own stream, apart from the sensor noise's."""
+    it has none. The draws come from their own stream, apart from the sensor noise's, and
+    differ between cases with the same seed (the case's name is part of the stream)."""
     v = sc.vary
     if v == Vary():
         return sc
-    rng = np.random.default_rng([sc.seed, 2])
+    rng = np.random.default_rng([sc.seed, 2, zlib.crc32(case_name(sc.name).encode())])
     robot, target, people = sc.robot, sc.target, list(sc.people)
     if v.start_gap_m is not None:
         robot = dataclasses.replace(robot, start_gap_m=float(rng.uniform(*v.start_gap_m)))
