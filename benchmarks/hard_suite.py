@@ -1,15 +1,17 @@
 """Every tracker on the hard suite: shares correct / false positive / lost and mu per group.
 
-Simulates the ``hard`` suite (``replay.sim.suites``: about 24 cases in 10 groups, ``--runs``
+Simulates the ``hard`` suite (``replay.sim.suites``: 25 cases in 10 groups, ``--runs``
 seeds each) into ``OUT/recordings``, replays every requested tracker over every recording through
 ``replay.batch`` (one fresh process per unit, cached under ``OUT/replay``), and prints one
 Markdown table: a row per group and an ``all`` row, per tracker the shares of frames correct /
 false positive / lost in % (frame-weighted, DESIGN 7.2), the paper's mu (Eq. 5) and, when the
 results carry them, identity switches. Both steps resume: a recording whose marker names its
-scenario is not simulated again, a finished unit is not replayed again.
+scenario is not simulated again, a finished unit is not replayed again. ``--suite paper`` runs
+the paper suite the same way (its groups are then its speed x clothing combinations).
 
     python benchmarks/hard_suite.py [--runs 3] [--seed 0] [--duration-s S] [--out DIR]
         [--trackers alg1,alg1-common30,mil-30,fusion,legs] [--groups a,b] [--workers N]
+        [--by group|scenario] [--suite hard|paper]
 
 Tracker specs: ``alg1`` (paper defaults), ``alg1-common30`` (the README's variant: n0 over
 common columns, 30 deg initial sector), ``mil`` (defaults), ``mil-30`` (30 deg sector, as the
@@ -221,22 +223,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--trackers", default=None, help="comma-separated specs (see the docstring)")
     ap.add_argument("--groups", default=None, help="only these groups (comma-separated)")
     ap.add_argument("--by", choices=("group", "scenario"), default="group")
+    ap.add_argument("--suite", choices=("hard", "paper"), default="hard")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
 
     from replay.atomic import atomic_write_text
+    from replay.sim.scenario import case_name
     from replay.sim.suites import suite
+
+    def group_of(sc: Any) -> str:  # as replay score groups it
+        return str(sc.group or case_name(sc.name))
     from replay.trackers import names
 
     specs = parse_specs(args.trackers, names())
-    scenarios = list(suite("hard", runs=args.runs, seed=args.seed))
+    scenarios = list(suite(args.suite, runs=args.runs, seed=args.seed))
     if args.groups:
         wanted = {g.strip() for g in args.groups.split(",")}
-        known = {sc.group for sc in scenarios}
+        known = {group_of(sc) for sc in scenarios}
         if not wanted <= known:
             raise SystemExit(f"unknown group(s) {sorted(wanted - known)} (known: "
                              f"{', '.join(sorted(known))})")
-        scenarios = [sc for sc in scenarios if sc.group in wanted]
+        scenarios = [sc for sc in scenarios if group_of(sc) in wanted]
     out = args.out
     recordings, sim_s, sim_wall = simulate_suite(out / "recordings", scenarios, args.duration_s,
                                                  args.workers)
@@ -245,8 +252,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise SystemExit("no unit finished")
     table = markdown(df, [s.label for s in specs], args.by)
     cmd = "python benchmarks/hard_suite.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    groups = len({sc.group for sc in scenarios})
-    text = (f"Hard suite: {len(recordings)} recordings in {groups} groups, trackers "
+    groups = len({group_of(sc) for sc in scenarios})
+    text = (f"{args.suite.capitalize()} suite: {len(recordings)} recordings in {groups} groups, "
+            "trackers "
             f"{', '.join(s.label for s in specs)}; `{cmd.strip()}`\n\n{table}")
     atomic_write_text(out / "hard_suite.md", text)
     print(text)
