@@ -26,6 +26,11 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _speed_at(changes: Sequence[tuple[float, float]], speed_mps: float, at_m: float) -> float:
+    """The speed at ``at_m`` metres of a route: the last change at or before it, else the base."""
+    return next((v for m, v in reversed(changes) if m <= at_m), speed_mps)
+
+
 def _ease(x: float) -> float:
     """0 -> 1 smoothly (smoothstep) for x in [0, 1], clamped outside."""
     x = min(max(x, 0.0), 1.0)
@@ -115,15 +120,12 @@ class Walk:
         changes = tuple((c.at_m, c.speed_mps) for c in person.speeds)
         stands, posings = [], []
 
-        def speed_at(at_m: float) -> float:
-            return next((v for m, v in reversed(changes) if m <= at_m), person.speed_mps)
-
         def walk_to(to_m: float) -> None:
             for m, _ in changes:
                 if s[-1] < m < to_m:
-                    t.append(t[-1] + (m - s[-1]) / speed_at(s[-1]))
+                    t.append(t[-1] + (m - s[-1]) / _speed_at(changes, person.speed_mps, s[-1]))
                     s.append(m)
-            t.append(t[-1] + (to_m - s[-1]) / speed_at(s[-1]))
+            t.append(t[-1] + (to_m - s[-1]) / _speed_at(changes, person.speed_mps, s[-1]))
             s.append(to_m)
 
         for stop in sorted(person.stops, key=lambda st: st.at_m):
@@ -146,7 +148,7 @@ class Walk:
 
     def speed_at(self, at_m: float) -> float:
         """The walking speed at ``at_m`` metres of the route."""
-        return next((v for m, v in reversed(self.speeds) if m <= at_m), self.speed_mps)
+        return _speed_at(self.speeds, self.speed_mps, at_m)
 
     def t_at(self, s_m: float) -> float:
         """The first time the person is ``s_m`` metres along the route (clamped to the walk)."""
