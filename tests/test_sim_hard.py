@@ -291,3 +291,12 @@ def test_scenarios_without_group_write_no_metadata(tmp_path: Path) -> None:
     sc = dataclasses.replace(builtin_scenario("hard_crossing"), name="plain")
     path = simulate(sc, tmp_path, duration_s=0.2).path
     assert _ids(path) == {}
+
+
+def test_group_key_comes_from_the_recording_else_the_scenario() -> None:
+    from replay.corpus import group_keys
+
+    meta = {"recording": {"scenario": {"name": "sit_down", "group": "stop_turn_sit"}}}
+    assert group_keys("renamed", meta)["group"] == "stop_turn_sit"
+    assert group_keys("renamed", meta)["scenario"] == "sit_down"
+    assert group_keys("paper_skirt_v0.9_s004", {})["group"] == "paper_skirt_v0.9"
