@@ -64,14 +64,18 @@ def build_summary(
     cfg: ReplayConfig,
     window_s: tuple[float | None, float | None] = (None, None),
     annotations: Sequence[AnnotationEvent] = (),
+    scenario: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The whole summary; ``trackers`` maps a name to its :func:`tracker_entry`."""
     man = run_manifest(sha256, cfg, list(trackers), *window_s)
     if annotations:
         man["annotations"] = {"path": str(sidecar_path(recording)), "events": len(annotations)}
+    rec: dict[str, Any] = {"path": str(recording), "sha256": sha256, "format": fmt,
+                           "duration_s": duration_s, "frames": frames}
+    if scenario:  # a simulated recording's /sim/scenario (replay.scenario_meta)
+        rec["scenario"] = dict(scenario)
     return jsonable({
-        "recording": {"path": str(recording), "sha256": sha256, "format": fmt,
-                      "duration_s": duration_s, "frames": frames},
+        "recording": rec,
         "trackers": dict(trackers),
         "manifest": man,
     })

@@ -26,6 +26,7 @@ class GroupBy(enum.StrEnum):
     SPEED = "speed"
     CLOTHING = "clothing"
     SCENARIO = "scenario"
+    GROUP = "group"
 
 
 PathsArg = Annotated[list[Path], typer.Argument(
@@ -87,7 +88,8 @@ def score(
     paths: PathsArg,
     tracker: TrackerOpt = None,
     group_by: Annotated[GroupBy | None, typer.Option(
-        "--group-by", help="Group by speed, clothing or scenario.", show_default=False)] = None,
+        "--group-by", help="Group by speed, clothing, scenario or group (the hard suite's).",
+        show_default=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the score JSON.")] = False,
     as_csv: Annotated[bool, typer.Option(
         "--csv", help="Print the per-group table as CSV (with --per-run: the per-run rows).")
@@ -142,7 +144,8 @@ def report(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the tables and plots.")],
     tracker: TrackerOpt = None,
     group_by: Annotated[GroupBy | None, typer.Option(
-        "--group-by", help="Group runs by speed (default), clothing or scenario.")] = GroupBy.SPEED,
+        "--group-by", help="Group runs by speed (default), clothing, scenario or group.")
+        ] = GroupBy.SPEED,
     paper_reference: Annotated[bool, typer.Option(
         "--paper-reference", help="Add the paper's own Table 1 as reference columns.")] = False,
     bootstrap: Annotated[int, typer.Option(
