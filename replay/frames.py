@@ -16,19 +16,17 @@ from __future__ import annotations
 import bisect
 import logging
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from replay import decode
 from replay.config import Clock, FramesConfig, TopicsConfig
 from replay.errors import DecodeError, ReplayError, RoleError
 from replay.rig import Rig, Transform, load_profile
 from replay.sources import Conn, Source, normalize_name, source_for
-from replay.types import CameraImage, FloatArray, Frame, Pose2D, Truth
+from replay.types import CameraImage, Frame, Pose2D
 
 log = logging.getLogger("replay.frames")
 
@@ -71,6 +69,7 @@ PREFERRED: dict[str, tuple[str, ...]] = {
     "truth_others": ("ground_truth/others",),
 }
 ROLE_NAMES = tuple(ROLE_TYPES)
+TRUTH_ROLES = ("truth_target", "truth_others")
 
 
 @dataclass(frozen=True)
@@ -124,13 +123,19 @@ def topics_by_name(conns: Sequence[Conn]) -> dict[str, tuple[str, str]]:
     return out
 
 
-def find_roles(conns: Sequence[Conn], overrides: TopicsConfig, *, path: Path | None = None
-               ) -> RoleResult:
-    """Choose a topic per role by message type, TIAGo names first; overrides win (DESIGN 3)."""
+def find_roles(conns: Sequence[Conn], overrides: TopicsConfig, *, path: Path | None = None,
+               fielddefs: Mapping[str, Any] | None = None) -> RoleResult:
+    """Choose a topic per role by message type, TIAGo names first; overrides win (DESIGN 3).
+
+    With the recording's type definitions (``fielddefs``), the truth roles go by name and any
+    position-carrying type (replay.truth).
+    """
     topics = topics_by_name(conns)
     chosen: dict[str, str | None] = {}
     errors: dict[str, RoleError] = {}
     for role, types in ROLE_TYPES.items():
+        if fielddefs is not None and role in TRUTH_ROLES:
+            continue
         want = getattr(overrides, role)
         if want:
             hit = topics.get(normalize_name(want))
@@ -152,6 +157,13 @@ def find_roles(conns: Sequence[Conn], overrides: TopicsConfig, *, path: Path | N
             errors[role] = RoleError(f"ambiguous {role} topic: candidates {listed}; choose one "
                                      f"with topics.{role}", path=path)
         chosen[role] = topics[pick][0] if pick else None
+    if fielddefs is not None:
+        from replay.truth import choose_roles
+
+        target, others, truth_errors = choose_roles(
+            conns, overrides.truth_target, overrides.truth_others, fielddefs, path=path)
+        chosen.update(truth_target=target, truth_others=others)
+        errors.update(truth_errors)
     return RoleResult(Roles(**chosen), errors)
 
 
@@ -304,29 +316,6 @@ def interp_pose(track: Track, t: int) -> Pose2D | None:
     return Pose2D(x0 + w * (x1 - x0), y0 + w * (y1 - y0), yaw0 + w * dyaw)
 
 
-def interp_xy(track: Track, t: int) -> tuple[float, float] | None:
-    b = track.bracket(t)
-    if b is None:
-        return None
-    i, j = b
-    w = _weight(track, i, j, t)
-    (x0, y0), (x1, y1) = track.v[i], track.v[j]
-    return x0 + w * (x1 - x0), y0 + w * (y1 - y0)
-
-
-def interp_others(track: Track, t: int) -> FloatArray | None:
-    """Others matched by index when the count is stable, else the nearest-in-time array."""
-    b = track.bracket(t)
-    if b is None:
-        return None
-    i, j = b
-    a, c = track.v[i], track.v[j]
-    if a.shape == c.shape:
-        out: FloatArray = a + _weight(track, i, j, t) * (c - a)
-        return out
-    return a if t - track.t[i] <= track.t[j] - t else c
-
-
 # --------------------------------------------------------------------------- the stream
 
 
@@ -387,7 +376,8 @@ class FrameStream:
 
     def _open(self) -> None:
         src = self.source
-        result = find_roles(src.readable(), self.cfg.topics, path=self.path)
+        result = find_roles(src.readable(), self.cfg.topics, path=self.path,
+                            fielddefs=src.store.fielddefs)
         if "scan" in result.errors:
             raise result.errors["scan"]
         for role, err in result.errors.items():
@@ -403,6 +393,11 @@ class FrameStream:
         self.conns = {role: [c for c in src.readable() if c.topic == topic]
                       for role, topic in roles.as_dict().items() if topic}
         rig = self._rig()
+        from replay.truth import TruthFeed, plan_truth
+
+        self.truth_plan = plan_truth(src, roles.truth_target, roles.truth_others,
+                                     self.cfg.topics.truth_target)
+        self.truth = TruthFeed(self.truth_plan, rig, use_header=self.cfg.clock is Clock.HEADER)
         self.source.keep_only([c for role in self._stream_roles() for c in self.conns[role]])
         self.meta = RecordingMeta(
             path=self.path, name=self.path.stem if self.path.is_file() else self.path.name,
@@ -514,12 +509,8 @@ class FrameStream:
                 self.stats.late_scans += 1
             last_emitted = max(last_emitted, p.stamp)
             img = self._pair_image(tracks["image"], p.stamp, skew_ns)
-            truth = None
-            target = interp_xy(tracks["truth_target"], p.stamp)
-            others = interp_others(tracks["truth_others"], p.stamp)
-            if target is not None or others is not None:
-                truth = Truth(target, others if others is not None else np.zeros((0, 2)))
             pose = interp_pose(pose_track, p.stamp)
+            truth = self.truth.at(p.stamp, p.scan.frame_id, pose)
             frame = Frame(index=index, stamp_ns=p.stamp, log_ns=p.log_ns, scan=p.scan, image=img,
                           pose=pose, truth=truth)
             index += 1
@@ -603,16 +594,8 @@ class FrameStream:
                     xyyaw = (float(t.translation[0]), float(t.translation[1]), t.yaw_rad)
                     tracks["tf"].add(stamp if use_header else log_ns, xyyaw)
 
-        def target(msg: Any, log_ns: int) -> None:
-            stamp, xy = decode.pose_stamped(msg)
-            tracks["truth_target"].add(stamp if use_header else log_ns, xy)
-
-        def others(msg: Any, log_ns: int) -> None:
-            stamp, arr = decode.pose_array(msg)
-            tracks["truth_others"].add(stamp if use_header else log_ns, arr)
-
-        return {"scan": scan, "image": image, "odom": odom, "tf": tf, "truth_target": target,
-                "truth_others": others}
+        return {"scan": scan, "image": image, "odom": odom, "tf": tf,
+                **self.truth.handlers(tracks)}
 
     def _pair_image(self, track: Track, stamp: int, skew_ns: int) -> CameraImage | None:
         k = track.nearest(stamp, skew_ns)

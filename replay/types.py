@@ -101,6 +101,8 @@ class Truth:
 
     target_xy_m: tuple[float, float] | None
     others_xy_m: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: The others' ids, in the order of ``others_xy_m`` (empty when the truth has none).
+    others_ids: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
