@@ -15,6 +15,9 @@ stable ``--json`` output (DESIGN 11):
   of scans with an image), ``max_image_skew_ms`` (the limit used);
 - ``clock``: ``offset_median_s`` (scan header stamp minus log time, median), ``mode``;
 - ``rig_source`` (e.g. "tf_static+camera_info", "profile:tiago-webcam"), ``rig`` (a summary);
+- ``truth``: the truth topics, type and layout, the ids seen and the target id with why it was
+  chosen, the candidates, the frames truth was recorded in and how it reached odom (or the robot
+  frame), the stamp source (replay.truth); null without truth or scans;
 - ``frames`` (count), ``problems`` (one sentence each).
 
 Non-finite numbers are written as null. Problems a user should know about are reported, not
@@ -35,6 +38,7 @@ from replay.errors import DecodeError, RoleError
 from replay.frames import FrameStream, RoleResult, find_roles
 from replay.jsonable import jsonable
 from replay.sources import Source, source_for
+from replay.truth import truth_info
 
 log = logging.getLogger("replay.info")
 
@@ -68,6 +72,7 @@ class RecordingInfo:
     rig: dict[str, Any] | None = None
     frames: int = 0
     problems: list[str] = field(default_factory=list)
+    truth: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return jsonable({
@@ -76,7 +81,7 @@ class RecordingInfo:
             "topics": [vars(t) for t in self.topics],
             "roles": self.roles, "scan": self.scan, "image": self.image, "sync": self.sync,
             "clock": self.clock, "rig_source": self.rig_source, "rig": self.rig,
-            "frames": self.frames, "problems": self.problems,
+            "frames": self.frames, "problems": self.problems, "truth": self.truth,
         })
 
 
@@ -108,7 +113,7 @@ def recording_info(path: str | Path, cfg: FramesConfig | None = None) -> Recordi
             path=str(p), format=src.format, duration_s=src.duration_s,
             message_count=src.message_count, topics=_topics(src), roles={},
         )
-        result = find_roles(src.readable(), cfg.topics, path=p)
+        result = find_roles(src.readable(), cfg.topics, path=p, fielddefs=src.store.fielddefs)
         info.problems.extend(f"skipped topic {t}: {why}" for t, why in src.skipped.items())
         if src.truncated:
             info.problems.append(src.truncated)
@@ -146,6 +151,7 @@ def _frame_pass(p: Path, cfg: FramesConfig, info: RecordingInfo) -> None:
                     first_image = frame.image
             stats = stream.stats
             stopped = stream.source.stats.stopped
+            info.truth = truth_info(stream.truth_plan, stream.truth.stats)
     except RoleError as err:
         info.problems.append(err.reason)
         return
@@ -205,4 +211,5 @@ def _role_problems(result: RoleResult, info: RecordingInfo) -> None:
         info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint, "
                              "where there is one")
     if roles.truth_target is None and roles.truth_others is None:
-        info.problems.append("no truth (no /ground_truth topics): runs are scored by annotations")
+        info.problems.append("no truth (no topic named ground_truth, people_tracked, person or "
+                             "annotation with a pose or position): runs are scored by annotations")

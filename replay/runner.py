@@ -101,8 +101,9 @@ def score_step(frame: Frame, step: TrackStep, rig: Rig, fp_radius_m: float) -> S
 def tracker_module(name: str) -> str:
     """The module that registers tracker ``name``, imported again inside its worker process."""
     import replay.trackers as trackers
+    from replay.plugins import spec_of
 
-    return type(trackers.create(name)).__module__
+    return spec_of(name) or type(trackers.create(name)).__module__
 
 
 def _check_trackers(trackers: Sequence[str], cfg: ReplayConfig, isolate: bool) -> dict[str, str]:

@@ -73,7 +73,11 @@ def _quiet_reader_logs() -> None:
 def new_tracker(name: str, module: str) -> Any:
     import replay.trackers as trackers
 
-    if module:
+    if ":" in module:  # a user's tracker (replay.plugins): resolved again in this process
+        from replay.plugins import register_spec
+
+        register_spec(module, name)
+    elif module:
         importlib.import_module(module)
     return trackers.create(name)
 

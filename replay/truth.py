@@ -509,3 +509,38 @@ class TruthFeed:
         xy = pose.to_odom(base)[0]
         return (float(xy[0]), float(xy[1]))
 
+
+
+# --------------------------------------------------------------------------- reporting
+
+
+def truth_info(plan: TruthPlan, stats: TruthStats) -> dict[str, Any] | None:
+    """The ``truth`` block of ``replay info --json``; None when the recording has no truth."""
+    if plan.target_topic is None and plan.others_topic is None and not plan.candidates:
+        return None
+    return {**plan.to_dict(), **stats.to_dict()}
+
+
+def truth_lines(block: Mapping[str, Any] | None) -> list[str]:
+    """The human lines of ``replay info`` for a truth block."""
+    if not block:
+        return []
+    out = []
+    if block.get("target"):
+        ident = block.get("target_id")
+        out.append(f"target {block['target']}{'#' + str(ident) if ident is not None else ''} "
+                   f"({block['target_type']}: {block['target_layout']})"
+                   + (f"; {block['how']}" if block.get("how") else ""))
+    ids = block.get("ids") or {}
+    if len(ids) > 1:
+        shown = ", ".join(f"{k} ({v})" for k, v in list(ids.items())[:12])
+        more = f" and {len(ids) - 12} more" if len(ids) > 12 else ""
+        out.append(f"ids (messages): {shown}{more}")
+    if block.get("others"):
+        out.append(f"others {block['others']}")
+    if len(block.get("candidates") or []) > 1 or not block.get("target"):
+        out.append("candidates: " + ", ".join(block.get("candidates") or []))
+    if block.get("into"):
+        out.append("into: " + "; ".join(f"{k} ({v})" for k, v in block["into"].items())
+                   + f"; stamps from {block['stamps']}")
+    return out

@@ -13,6 +13,7 @@ from rich.table import Table
 from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
 from replay.config import Clock, ReplayConfig, apply_overrides
 from replay.info import RecordingInfo, recording_info
+from replay.truth import truth_lines
 
 
 def _fmt(v: Any) -> str:
@@ -42,6 +43,8 @@ def print_info(info: RecordingInfo, console: Console) -> None:
         value = getattr(info, key)
         facts.add_row(key, ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()) if value else "-")
     facts.add_row("rig", info.rig_source or "-")
+    for line in truth_lines(info.truth):
+        facts.add_row("truth", line)
     console.print(facts)
     if info.problems:
         console.print("[bold yellow]problems[/bold yellow]")

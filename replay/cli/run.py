@@ -124,6 +124,7 @@ def run(
         "--log-level", help="How much goes to Rerun; off writes no Rerun output.")] = Level.FULL,
 ) -> None:
     """Replay a recording through trackers; write tables, summary.json and a Rerun file."""
+    from replay.plugins import resolve_trackers
     from replay.runner import run_folder, run_replay
     from replay.samples import default_sample
 
@@ -133,9 +134,9 @@ def run(
         raise ConfigError("--log-level off writes no Rerun output; drop --rrd/--spawn/--serve-web")
     if start is not None and end is not None and end <= start:
         raise ConfigError(f"--end {end} must be after --start {start}")
+    trackers = resolve_trackers(list(tracker) if tracker else list(DEFAULT_TRACKERS))
     cfg = load_config(config, [*(overrides or ()), *topic_overrides(topic)])
     recording = path if path is not None else default_sample()
-    trackers = list(tracker) if tracker else list(DEFAULT_TRACKERS)
 
     sinks: list[Any] = []
     rerun_sink = None
