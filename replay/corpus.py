@@ -24,7 +24,8 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
       "groups": {                                  # per tracker, per group: paper Eq. 5
         "mil": {"0.5": {"N": 4, "N_f": 2, "sum_l_m": 101.2, "sum_L_m": 152.0, "mu": 0.58,
                          "unscored": 0, "note": "", "mean_speed_mps": 0.5,
-                         "mean_robot_m": 24.1, "mean_l_m": 25.3}}
+                         "mean_robot_m": 24.1, "mean_l_m": 25.3, "mu_basis": "distance",
+                         "clear_mot": {"mota": 0.8, "motp": 0.21, "misses": 40, ...}}}
       },
       "runs": [                                    # one row per recording and tracker
         {"recording": "paper_trousers_v0.5_s003", "run_dir": "...", "recording_path": "...",
@@ -32,7 +33,10 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
          "scenario": "paper_trousers_v0.5", "scored": true, "source": "truth", "note": "",
          "ended_by": "false_positive", "end_stamp_ns": 1, "end_s": 12.3, "l_m": 6.1,
          "L_m": 38.0, "robot_m": 5.9, "fp": 1, "duration_s": 76.0, "target_speed_mps": 0.5,
-         "disagreements": 0, ...the continuous metrics of DESIGN 7.2...}
+         "disagreements": 0, "mu_basis": "distance", "l_s": 30.1, "L_s": 76.0,
+         "mota": 0.8, "motp": 0.21, "misses": 40, "false_positives": 12, "id_switches": 1,
+         "objects": 760, "detections": 708, "mot_frames": 760,
+         ...the continuous metrics of DESIGN 7.2...}
       ],
       "disagreements": [                           # truth vs annotations, each place
         {"recording": "...", "tracker": "mil", "t_s": 12.3, "t_end_s": 14.0,
@@ -41,8 +45,11 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
       ]
     }
 
-NaN is written as null. Unscored runs (no truth, no annotations) have ``scored: false`` and null
-paper values and are left out of their group's mu (counted in ``unscored``).
+Without odometry ``mu_basis`` is ``time``: ``l_s``/``L_s`` (and ``sum_l_s``/``sum_L_s``) replace
+the null ``l_m``/``L_m`` (replay.scoring). CLEAR MOT (replay.clear_mot) is per run in the row and
+per group in ``clear_mot``. NaN is written as null. Unscored runs (no truth, no annotations)
+have ``scored: false`` and null paper values and are left out of their group's mu (counted in
+``unscored``).
 """
 
 from __future__ import annotations
@@ -60,6 +67,8 @@ import numpy as np
 import pandas as pd
 
 from replay.annotations import load_annotations
+from replay.clear_mot import KEYS as MOT_KEYS
+from replay.clear_mot import aggregate as aggregate_mot
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
 from replay.jsonable import jsonable
@@ -261,8 +270,8 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
         stamps = df["stamp_ns"].to_numpy(dtype=np.int64)
         start_ns = int(stamps.min()) if len(stamps) else 0
         duration_s = float(stamps.max() - stamps.min()) / 1e9 if len(stamps) else 0.0
-        speed = (s.paper["L_m"] / duration_s
-                 if s.scored and "truth" in s.source and duration_s > 0 else None)
+        speed = (s.paper["L_m"] / duration_s if s.scored and "truth" in s.source
+                 and duration_s > 0 and s.paper["L_m"] is not None else None)
         row: dict[str, Any] = {
             "recording": run.name, "run_dir": str(run.path),
             "recording_path": None if rec is None else str(rec), "tracker": tracker,
@@ -272,6 +281,7 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
                       else (s.paper["end_stamp_ns"] - start_ns) / 1e9),
             "duration_s": duration_s, "target_speed_mps": speed,
             "disagreements": len(s.disagreements), **s.continuous,
+            **{k: v for k, v in s.clear_mot.items() if k in MOT_KEYS},
         }
         dis = [{"recording": run.name, "tracker": tracker,
                 "t_s": (d["t_ns"] - start_ns) / 1e9,
@@ -304,6 +314,7 @@ def aggregate(runs: Sequence[Mapping[str, Any]], group_by: str | None
         agg["mean_robot_m"] = _mean(r.get("robot_m") for r in scored)
         agg["mean_l_m"] = _mean(r.get("l_m") for r in scored)
         agg["mean_L_m"] = _mean(r.get("L_m") for r in scored)
+        agg["clear_mot"] = aggregate_mot(scored)
         out.setdefault(tracker, {})[g] = agg
     return out
 

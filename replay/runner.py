@@ -26,6 +26,7 @@ import pandas as pd
 
 from replay import __version__
 from replay.annotations import load_annotations
+from replay.clear_mot import hypotheses
 from replay.config import ReplayConfig
 from replay.errors import ConfigError
 from replay.frames import RecordingMeta, open_frames
@@ -79,20 +80,23 @@ def score_step(frame: Frame, step: TrackStep, rig: Rig, fp_radius_m: float) -> S
     truth_xy = truth.target_xy_m if truth is not None else None
     others = truth.others_xy_m if truth is not None else np.zeros((0, 2))
     est = step.target_xy_m
+    pose = frame.pose
+    hyps = hypotheses(step, lambda pts: rig.laser_to_base(pts)[:, :2] if pose is None
+                      else pose.to_odom(rig.laser_to_base(pts)[:, :2])) if truth else ()
     if frame.pose is not None:
         odom: tuple[float, float] | None = None
         if est is not None:
             xy = frame.pose.to_odom(rig.laser_to_base(np.array([est]))[:, :2])[0]
             odom = (float(xy[0]), float(xy[1]))
         frame_class, error_m = classify_frame(odom, truth_xy, others, fp_radius_m)
-        return ScoredStep(step, odom, error_m, frame_class)
+        return ScoredStep(step, odom, error_m, frame_class, hyps)
     truth_l = None
     if truth_xy is not None:
         t = _odom_to_laser(rig, np.array([truth_xy]))[0]
         truth_l = (float(t[0]), float(t[1]))
     others_l = _odom_to_laser(rig, others) if len(others) else np.zeros((0, 2))
     frame_class, error_m = classify_frame(est, truth_l, others_l, fp_radius_m)
-    return ScoredStep(step, None, error_m, frame_class)
+    return ScoredStep(step, None, error_m, frame_class, hyps)
 
 
 # ----------------------------------------------------------------------------- the run

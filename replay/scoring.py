@@ -32,6 +32,14 @@ Choices the paper and DESIGN leave open, fixed here:
   otherwise, and a truth false-positive episode that no annotation touches).
 
 mu (paper Eq. 5) over N runs of one tracker and group: ``0.5 * (1 + sum(l)/sum(L) - N_f/N)``.
+
+* **mu without odometry** (``mu_basis``): when the table has no robot pose at all, distances
+  walked cannot be measured (truth in the robot frame moves with the robot), so l and L are
+  times instead: ``l_s`` is the scored (annotated) time from the first frame to the end of the
+  run, ``L_s`` the scored time of the whole table, both summed over consecutive scored frames.
+  ``l_m``/``L_m`` are then None and ``mu_basis`` is ``"time"``; with odometry it is
+  ``"distance"`` and nothing else changes. A group takes the time basis when any of its runs
+  has it. CLEAR MOT (replay.clear_mot) is scored beside mu, in ``RunScore.clear_mot``.
 """
 
 from __future__ import annotations
@@ -268,6 +276,8 @@ class RunScore:
     disagreements: list[dict[str, Any]] = field(default_factory=list)
     #: Why the run is unscored, or other remarks; "" when there is nothing to say.
     note: str = ""
+    #: CLEAR MOT at ``fp_radius_m`` (replay.clear_mot.KEYS); empty when unscored.
+    clear_mot: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN becomes None)."""
@@ -275,7 +285,7 @@ class RunScore:
 
 
 _UNSCORED_PAPER = {"ended_by": None, "end_stamp_ns": None, "l_m": None, "L_m": None,
-                   "robot_m": None, "fp": None}
+                   "robot_m": None, "fp": None, "mu_basis": None, "l_s": None, "L_s": None}
 
 
 def _run_end(cls: npt.NDArray[np.object_], stamps: npt.NDArray[np.int64],
@@ -410,9 +420,31 @@ def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
         "l_m": float(dist_cum[end_row]), "L_m": float(dist_cum[-1]),
         "robot_m": float(robot_cum[end_row]), "fp": int(ended_by == "false_positive"),
     }
+    paper.update(time_basis(table, cls, end_row))
     continuous = _continuous(cls, err, stamps, dist_cum, robot_cum, has_truth)
     note = "" if has_truth else "distances are the robot's odometry path (no truth)"
-    return RunScore(True, source, paper, continuous, disagreements, note)
+    if paper["mu_basis"] == "time":
+        note = "no odometry: l and L are the scored time (mu_basis time)"
+    from replay.clear_mot import clear_mot
+
+    mot = clear_mot(df, cfg.fp_radius_m)
+    return RunScore(True, source, paper, continuous, disagreements, note, mot)
+
+
+def time_basis(table: pd.DataFrame, cls: npt.NDArray[np.object_], end_row: int
+               ) -> dict[str, Any]:
+    """``mu_basis``, ``l_s`` and ``L_s`` (module docstring); l_m/L_m None on the time basis."""
+    stamps = table["stamp_ns"].to_numpy(dtype=np.int64)
+    idx = np.flatnonzero(cls != UNSCORED)
+    seg = np.zeros(len(stamps))
+    if len(idx) >= 2:
+        seg[idx[1:]] = np.diff(stamps[idx]) / 1e9
+    cum = np.cumsum(seg)
+    out: dict[str, Any] = {"mu_basis": "distance", "l_s": float(cum[end_row]),
+                           "L_s": float(cum[-1])}
+    if not np.isfinite(_col(table, "robot_x_m")).any():
+        out.update(mu_basis="time", l_m=None, L_m=None)
+    return out
 
 
 # --------------------------------------------------------------------------- mu
@@ -426,21 +458,28 @@ def mu(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     or the summed path length is zero.
     """
     used: list[Mapping[str, Any]] = []
+    basis = "time" if any(r.get("mu_basis") == "time" for r in runs) else "distance"
+    lk, Lk = ("l_s", "L_s") if basis == "time" else ("l_m", "L_m")
     for r in runs:
-        vals = (r.get("l_m"), r.get("L_m"), r.get("fp"))
+        vals = (r.get(lk), r.get(Lk), r.get("fp"))
         if r.get("scored", True) is False or any(
                 v is None or (isinstance(v, float) and not math.isfinite(v)) for v in vals):
             continue
         used.append(r)
     n = len(used)
     n_f = int(sum(int(r["fp"]) for r in used))
-    sum_l = float(sum(float(r["l_m"]) for r in used))
-    sum_L = float(sum(float(r["L_m"]) for r in used))
+    sum_l = float(sum(float(r[lk]) for r in used))
+    sum_L = float(sum(float(r[Lk]) for r in used))
     out: dict[str, Any] = {"N": n, "N_f": n_f, "sum_l_m": sum_l, "sum_L_m": sum_L,
-                           "mu": None, "unscored": len(runs) - n, "note": ""}
+                           "mu": None, "unscored": len(runs) - n, "note": "",
+                           "mu_basis": basis}
+    if basis == "time":
+        out.update(sum_l_m=None, sum_L_m=None, sum_l_s=sum_l, sum_L_s=sum_L)
     notes = []
     if len(runs) - n:
         notes.append(f"{len(runs) - n} unscored run(s) left out")
+    if basis == "time":
+        notes.append("l and L are scored times (mu_basis time: no odometry)")
     if n and sum_L > 0:
         out["mu"] = 0.5 * (1.0 + sum_l / sum_L - n_f / n)
     elif n:

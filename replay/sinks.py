@@ -34,6 +34,8 @@ class ScoredStep:
     odom_xy_m: tuple[float, float] | None
     error_m: float
     frame_class: str
+    #: CLEAR MOT hypotheses (id, x, y, is_target) in the truth's frame (replay.clear_mot).
+    hyps: tuple[tuple[int, float, float, bool], ...] = ()
 
 
 @dataclass(frozen=True, eq=False)

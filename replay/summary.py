@@ -40,6 +40,7 @@ def tracker_entry(score: RunScore, config: Any, states: Mapping[str, int]) -> di
         "note": score.note,
         "disagreements": score.disagreements,
         "states": state_counts(states),
+        "clear_mot": score.clear_mot,
     }
 
 

@@ -50,6 +50,12 @@ COLUMNS: dict[str, pa.DataType] = {
     "target_col_px": pa.float64(),
     **{f"n{i}": pa.float64() for i in range(1, 8)},
     "events": pa.string(),
+    # CLEAR MOT (replay.clear_mot): the others' ids and the hypotheses in the truth's frame
+    "others_id": pa.list_(pa.string()),
+    "hyp_id": pa.list_(pa.int64()),
+    "hyp_x_m": pa.list_(pa.float64()),
+    "hyp_y_m": pa.list_(pa.float64()),
+    "hyp_target": pa.list_(pa.bool_()),
 }
 SCHEMA = pa.schema(list(COLUMNS.items()))
 
@@ -97,6 +103,9 @@ def row(frame: Frame, scored: ScoredStep) -> dict[str, Any]:
     }
     for i, v in enumerate(feats, start=1):
         out[f"n{i}"] = float(v)
+    out["others_id"] = list(truth.others_ids) if truth is not None else []
+    for name, k in (("hyp_id", 0), ("hyp_x_m", 1), ("hyp_y_m", 2), ("hyp_target", 3)):
+        out[name] = [h[k] for h in scored.hyps]
     return out
 
 

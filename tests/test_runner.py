@@ -158,7 +158,8 @@ def test_summary_has_the_keys_of_design_11(both: Any) -> None:
     assert set(s["trackers"]) == {"alg1", "mil"}
     for entry in s["trackers"].values():
         assert {"paper", "continuous", "config"} <= set(entry)
-        assert set(entry["paper"]) == {"ended_by", "end_stamp_ns", "l_m", "L_m", "robot_m", "fp"}
+        assert set(entry["paper"]) == {"ended_by", "end_stamp_ns", "l_m", "L_m", "robot_m", "fp",
+                                       "mu_basis", "l_s", "L_s"}
         assert entry["paper"]["ended_by"] in ("false_positive", "lost", "end")
         assert "share_correct" in entry["continuous"]
         assert sum(entry["states"].values()) == s["recording"]["frames"]
