@@ -33,6 +33,8 @@ class NearestObjectConfig:
     init_max_range_m: float = 2.5
     init_sector_deg: float = 60.0
     gate_m: float = 0.5
+    #: Objects further than this are not reported as person tracks (walls, furniture far off).
+    track_max_range_m: float = 3.0
 
 
 class NearestObject:
@@ -49,7 +51,8 @@ class NearestObject:
 
     def _objects(self, frame: Frame) -> Any:
         cl = cluster_scan(frame.scan, self.cfg.cluster_gap_m)
-        return cl.centroids_xy_m[cl.sizes >= self.cfg.min_returns]
+        xy = cl.centroids_xy_m[cl.sizes >= self.cfg.min_returns]
+        return xy[np.hypot(xy[:, 0], xy[:, 1]) <= self.cfg.track_max_range_m]
 
     def step(self, frame: Frame) -> TrackStep:
         objects = self._objects(frame)

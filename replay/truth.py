@@ -63,6 +63,8 @@ PREFERRED_TARGET = "ground_truth/target"
 PREFERRED_OTHERS = "ground_truth/others"
 BASE_FRAMES = ("base_footprint", "base_link")
 ODOM_FRAME = "odom"
+#: How long a burst of one-person messages of one scan may take.
+BURST_NS = 50_000_000
 #: Id-less people of a list message are told apart by their index, written like this.
 INDEX_ID = "#{}"
 
@@ -435,7 +437,9 @@ class TruthFeed:
     def _stamp(self, found: Sequence[Person], log_ns: int) -> int:
         if found and found[0].stamp_ns != log_ns:
             self.stats.header_stamps = True
-        return found[0].stamp_ns if found else log_ns
+        # A little behind: a scan waits for truth a bit past its stamp, by when every person of
+        # that stamp has arrived (some topics publish one message per person, in a burst).
+        return (found[0].stamp_ns if found else log_ns) - BURST_NS
 
     def _other(self, p: Person, prefix: str) -> None:
         key = f"{prefix}:{p.id}"
