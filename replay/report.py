@@ -32,6 +32,7 @@ import pandas as pd
 
 from replay.atomic import atomic_path, atomic_write_text
 from replay.corpus import CorpusScore
+from replay.report_field import FIELD_ROWS, MOT_ROWS, put_field_rows
 from replay.scoring import mu as eq5
 
 #: The paper's Table 1: column -> (tracker, environment, speed m/s, l per run m, L m, N_f, N, mu).
@@ -62,11 +63,12 @@ def paper_mu_eq5(entry: Mapping[str, Any]) -> float:
 def bootstrap_mu(rows: Sequence[Mapping[str, Any]], *, n_boot: int = 2000, seed: int = 0,
                  level: float = 0.95) -> tuple[float | None, float | None]:
     """Percentile interval of mu, resampling the scored runs with replacement."""
-    used = [r for r in rows if r.get("scored") and r.get("L_m") is not None]
+    lk, Lk = ("l_s", "L_s") if any(r.get("mu_basis") == "time" for r in rows) else ("l_m", "L_m")
+    used = [r for r in rows if r.get("scored") and r.get(Lk) is not None]
     if not used:
         return None, None
-    l_m = np.array([float(r["l_m"]) for r in used])
-    L_m = np.array([float(r["L_m"]) for r in used])
+    l_m = np.array([float(r[lk]) for r in used])
+    L_m = np.array([float(r[Lk]) for r in used])
     fp = np.array([float(r["fp"]) for r in used])
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, len(used), size=(n_boot, len(used)))
@@ -199,6 +201,7 @@ def build_report(corpus: CorpusScore, *, paper_reference: bool = False, n_boot: 
         put("Unscored runs", col, _fmt(agg["unscored"], "{:d}"))
         for label, key, how, fmt in CONTINUOUS_ROWS:
             put(label, col, _fmt(_stat([r.get(key) for r in rows], how), fmt))
+        put_field_rows(put, col, agg, rows)
     if paper_reference:
         for col, e in PAPER_TABLE1.items():
             columns.append(col)
@@ -212,7 +215,8 @@ def build_report(corpus: CorpusScore, *, paper_reference: bool = False, n_boot: 
     order = ["Average human walking speed, m/s", "Average distance traveled by robot, m",
              "Total false positives number", "Number of experiments", "Total accuracy score",
              "mu by Eq. 5", "mu 95% bootstrap interval", "Average distance traveled by person l, m",
-             "Average path length L, m", "Unscored runs", *(r[0] for r in CONTINUOUS_ROWS)]
+             "Average path length L, m", *FIELD_ROWS, "Unscored runs",
+             *(r[0] for r in CONTINUOUS_ROWS), *MOT_ROWS]
     rows_out = [(label, table[label]) for label in order if label in table]
     return Report(columns, rows_out, corpus, intervals, paper_reference)
 

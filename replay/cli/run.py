@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from replay.cli.common import TOPIC_HELP, handle_errors, topic_overrides
+from replay.cli.scored import lengths, mot_line
 from replay.config import load_config
 from replay.errors import ConfigError
 
@@ -76,12 +77,14 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
             lines.append(f"  unscored: {entry.get('note') or 'no truth and no annotations'}")
             continue
         paper, cont = entry["paper"], entry["continuous"]
-        lines.append(f"  paper: ended by {paper.get('ended_by')}, l/L "
-                     f"{_metres(paper.get('l_m'))}/{_metres(paper.get('L_m'))} m, "
+        lines.append(f"  paper: ended by {paper.get('ended_by')}, {lengths(paper)}, "
                      f"fp {paper.get('fp')}")
         lines.append(f"  continuous: correct {_share(cont.get('share_correct'))}, "
                      f"FP {_share(cont.get('share_false_positive'))}, "
                      f"lost {_share(cont.get('share_lost'))}")
+        mot = mot_line(entry.get("clear_mot"))
+        if mot:
+            lines.append(f"  {mot}")
     return lines
 
 

@@ -100,12 +100,16 @@ def score(
         return
     console = Console(soft_wrap=True)
     table = Table(show_edge=False, pad_edge=False)
-    for col in ("tracker", "group", "N", "N_f", "sum l m", "sum L m", "mu", "unscored"):
+    for col in ("tracker", "group", "N", "N_f", "sum l m", "sum L m", "mu", "unscored", "basis",
+                "MOTA"):
         table.add_column(col, justify="left" if col in ("tracker", "group") else "right")
     for r in _groups_rows(corpus):
-        table.add_row(r["tracker"], r["group"], str(r["N"]), str(r["N_f"]),
-                      _num(r["sum_l_m"], "{:.1f}"), _num(r["sum_L_m"], "{:.1f}"), _num(r["mu"]),
-                      str(r["unscored"]))
+        sums = ((_num(r["sum_l_m"], "{:.1f}"), _num(r["sum_L_m"], "{:.1f}"))
+                if r.get("mu_basis") != "time" else
+                (_num(r.get("sum_l_s"), "{:.1f} s"), _num(r.get("sum_L_s"), "{:.1f} s")))
+        table.add_row(r["tracker"], r["group"], str(r["N"]), str(r["N_f"]), *sums, _num(r["mu"]),
+                      str(r["unscored"]), r.get("mu_basis") or "distance",
+                      _num((r.get("clear_mot") or {}).get("mota"), "{:.3f}"))
     console.print(table)
     for r in corpus.runs:
         if not r["scored"]:
