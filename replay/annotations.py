@@ -137,13 +137,17 @@ class AnnotationFile:
     recording_path: str
     recording_sha256: str | None
     events: tuple[AnnotationEvent, ...]
+    #: Imported ground truth (replay.truth_import), kept through every change; None: none.
+    truth: Mapping[str, Any] | None = None
 
     def to_json(self) -> str:
-        doc = {
+        doc: dict[str, Any] = {
             "schema": SCHEMA,
             "recording": {"path": self.recording_path, "sha256": self.recording_sha256},
             "events": [e.to_dict() for e in sorted(self.events, key=lambda e: (e.t_ns, e.id))],
         }
+        if self.truth is not None:
+            doc["truth"] = self.truth
         return json.dumps(doc, indent=2, sort_keys=False) + "\n"
 
 
@@ -171,9 +175,14 @@ def parse_sidecar(raw: bytes, *, path: Path) -> AnnotationFile:
         ids = [e.id for e in events]
         if len(set(ids)) != len(ids):
             raise AnnotationError("duplicate event ids")
+        truth = doc.get("truth")
+        if truth is not None:
+            from replay.truth_import import check_truth
+
+            check_truth(truth)
     except AnnotationError as err:
         raise AnnotationError(err.reason, path=path) from err
-    return AnnotationFile(rec["path"], sha, events)
+    return AnnotationFile(rec["path"], sha, events, truth)
 
 
 def read_sidecar(recording: Path) -> AnnotationFile | None:
@@ -210,7 +219,7 @@ def _locked(side: Path) -> Iterator[None]:
 
 
 def _update(recording: Path, change: Callable[[list[AnnotationEvent]], list[AnnotationEvent]], *,
-            force: bool) -> list[AnnotationEvent]:
+            force: bool, truth: Callable[[Any], Any] | None = None) -> list[AnnotationEvent]:
     """Locked read-validate-change-write of ``recording``'s sidecar; returns the new event list."""
     from replay.manifest import recording_hash
 
@@ -224,6 +233,7 @@ def _update(recording: Path, change: Callable[[list[AnnotationEvent]], list[Anno
         except FileNotFoundError:
             raw = None
         events: list[AnnotationEvent] = []
+        old_truth = None
         if raw is not None:
             old = parse_sidecar(raw, path=side)  # invalid -> raises, file untouched
             if old.recording_sha256 not in (None, current) and not force:
@@ -231,8 +241,10 @@ def _update(recording: Path, change: Callable[[list[AnnotationEvent]], list[Anno
                     f"recorded sha256 {old.recording_sha256[:12]}... does not match the recording "
                     f"({current[:12]}...); pass --force to write anyway", path=side)
             events = list(old.events)
+            old_truth = old.truth
         new_events = change(events)
-        doc = AnnotationFile(str(recording), current, tuple(new_events))
+        doc = AnnotationFile(str(recording), current, tuple(new_events),
+                             truth(old_truth) if truth is not None else old_truth)
         if raw is not None:
             atomic_write_bytes(side.with_name(side.name + ".bak"), raw)
         atomic_write_bytes(side, doc.to_json().encode("utf-8"))
@@ -278,6 +290,11 @@ def remove_annotation(recording: Path, event_id: str, *, force: bool = False) ->
         raise AnnotationError("no annotation file", path=sidecar_path(recording))
     _update(recording, change, force=force)
     return removed[0]
+
+
+def set_truth(recording: Path, truth: Mapping[str, Any] | None, *, force: bool = False) -> None:
+    """Replace the imported truth of ``recording``'s sidecar (same safety rules as events)."""
+    _update(recording, lambda cur: cur, force=force, truth=lambda _old: truth)
 
 
 # --------------------------------------------------------------------------- time helpers

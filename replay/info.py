@@ -210,6 +210,7 @@ def _role_problems(result: RoleResult, info: RecordingInfo) -> None:
     elif roles.odom is None:
         info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint, "
                              "where there is one")
-    if roles.truth_target is None and roles.truth_others is None:
+    imported = bool(info.truth and info.truth.get("source") == "sidecar")
+    if roles.truth_target is None and roles.truth_others is None and not imported:
         info.problems.append("no truth (no topic named ground_truth, people_tracked, person or "
                              "annotation with a pose or position): runs are scored by annotations")

@@ -17,6 +17,9 @@ Choices, fixed here:
   ``person``, ``people_tracked``) when exactly one candidate has it, else none is taken and
   ``replay info`` lists them. ``--topic truth_target=TOPIC#ID`` picks a topic and one id;
   every other id of that topic then counts as another person (``truth_others``).
+* **Imported truth** (``replay annotate import``, kept in the annotation sidecar) replaces the
+  truth topics, unless ``--topic truth_target`` names a topic; ``truth_target=sidecar#ID`` picks
+  one of its ids.
 * **The target id.** When every message has the same id (or none), that is the target. With
   several ids and no ``#ID``, the id seen most often is the target (ties: the smallest), and the
   others are the other people; ``replay info`` lists the ids and says which was chosen.
@@ -63,6 +66,8 @@ PREFERRED_TARGET = "ground_truth/target"
 PREFERRED_OTHERS = "ground_truth/others"
 BASE_FRAMES = ("base_footprint", "base_link")
 ODOM_FRAME = "odom"
+#: ``--topic truth_target=sidecar#ID`` picks an id of the truth imported into the sidecar.
+SIDECAR = "sidecar"
 #: How long a burst of one-person messages of one scan may take.
 BURST_NS = 50_000_000
 #: Id-less people of a list message are told apart by their index, written like this.
@@ -256,6 +261,9 @@ def choose_roles(conns: Sequence[Conn], target_spec: str | None, others_spec: st
         topic, _ = split_spec(spec) if role == "truth_target" else (spec, None)
         if not topic:
             continue
+        if role == "truth_target" and topic == SIDECAR:  # imported truth (replay.truth_import)
+            chosen[role] = None
+            continue
         hit = by_name.get(normalize_name(topic))
         if hit is None:
             errors[role] = RoleError(f"{role} topic {topic} is not in the recording", path=path)
@@ -309,9 +317,22 @@ class TruthPlan:
     ids: dict[str, int] = field(default_factory=dict)
     how: str = ""  # why this target id
     candidates: tuple[str, ...] = ()
+    #: Truth imported into the annotation sidecar (replay.truth_import); replaces the topics.
+    imported: tuple[Person, ...] = ()
+
+    @property
+    def source(self) -> str:
+        return "sidecar" if self.imported else ("topics" if self.target_layout or
+                                                self.others_layout else "none")
 
     def to_dict(self) -> dict[str, Any]:
+        if self.imported:
+            return {"source": "sidecar", "target": "annotation sidecar", "target_type": None,
+                    "target_layout": None, "target_id": self.target_id, "ids": dict(self.ids),
+                    "how": self.how, "others": "annotation sidecar" if len(self.ids) > 1 else None,
+                    "candidates": list(self.candidates), "points": len(self.imported)}
         return {
+            "source": self.source,
             "target": self.target_topic,
             "target_type": self.target_layout.msgtype if self.target_layout else None,
             "target_layout": self.target_layout.describe() if self.target_layout else None,
@@ -330,13 +351,20 @@ def plan_truth(src: Source, target_topic: str | None, others_topic: str | None,
     defs = src.store.fielddefs
     cands = tuple(f"/{normalize_name(c.topic)} ({c.msgtype})"
                   for c in candidates(src.readable(), defs))
+    _, want = split_spec(target_spec)
+    spec_topic = split_spec(target_spec)[0]
+    imported = _imported(src.path) if spec_topic in (None, SIDECAR) else None
+    if imported:
+        counts = Counter(p.id for p in imported if p.id is not None)
+        target, how = _choose_target(counts, want, "the annotation sidecar", SIDECAR)
+        return TruthPlan(target_id=target, ids=_sorted_ids(counts), how=how, candidates=cands,
+                         imported=tuple(imported))
     if target_topic is None and others_topic is None:
         return TruthPlan(candidates=cands)
     tconns = [c for c in src.readable() if c.topic == target_topic]
     tlay = layout_of(tconns[0].msgtype, defs) if tconns else None
     oconns = [c for c in src.readable() if c.topic == others_topic]
     olay = layout_of(oconns[0].msgtype, defs) if oconns else None
-    _, want = split_spec(target_spec)
     ids: Counter[str] = Counter()
     if tlay is not None and (tlay.id_field is not None or tlay.list_field is not None):
         messages = src.messages(tconns)
@@ -350,19 +378,38 @@ def plan_truth(src: Source, target_topic: str | None, others_topic: str | None,
         close = getattr(messages, "close", None)
         if close is not None:
             close()
+    target, how = _choose_target(ids, want, "the topic", str(target_topic))
+    if not ids and want is None:
+        how = "the type has no id: every message is the target" if tlay else ""
+    return TruthPlan(target_topic, tlay, target, others_topic, olay, _sorted_ids(ids), how, cands)
+
+
+def _choose_target(ids: Counter[str], want: str | None, where: str, topic: str
+                   ) -> tuple[str | None, str]:
+    """The target id and why (module docstring)."""
     if want is not None:
-        how = f"chosen with #{want}" + ("" if want in ids else " (never seen on the topic)")
-        target: str | None = want
-    elif len(ids) == 1:
-        target, how = next(iter(ids)), "the only id"
-    elif ids:
-        target = sorted(ids.items(), key=lambda kv: (-kv[1], _id_key(kv[0])))[0][0]
-        how = (f"the id seen most often ({ids[target]} of {sum(ids.values())} people-messages); "
-               f"choose another with --topic truth_target={target_topic}#ID")
-    else:
-        target, how = None, "the type has no id: every message is the target" if tlay else ""
-    return TruthPlan(target_topic, tlay, target, others_topic, olay,
-                     dict(sorted(ids.items(), key=lambda kv: _id_key(kv[0]))), how, cands)
+        return want, f"chosen with #{want}" + ("" if want in ids else f" (never seen in {where})")
+    if len(ids) == 1:
+        return next(iter(ids)), "the only id"
+    if not ids:
+        return None, "no ids: every position is the target"
+    target = sorted(ids.items(), key=lambda kv: (-kv[1], _id_key(kv[0])))[0][0]
+    return target, (f"the id seen most often ({ids[target]} of {sum(ids.values())} positions); "
+                    f"choose another with --topic truth_target={topic}#ID")
+
+
+def _sorted_ids(ids: Counter[str]) -> dict[str, int]:
+    return dict(sorted(ids.items(), key=lambda kv: _id_key(kv[0])))
+
+
+def _imported(recording: Path) -> list[Person] | None:
+    from replay.truth_import import sidecar_points
+
+    points = sidecar_points(recording)
+    if not points:
+        return None
+    return [Person(p.get("id"), float(p["x_m"]), float(p["y_m"]), int(p["t_ns"]),
+                   str(p.get("frame", ""))) for p in points]
 
 
 def _id_key(ident: str) -> tuple[int, float, str]:
@@ -405,13 +452,20 @@ class TruthFeed:
         self.target = Track()
         self.others: dict[str, Track] = {}
         self.stats = TruthStats()
+        for p in plan.imported:  # a few floats per scan: held whole, like the sidecar itself
+            if plan.target_id is None or p.id == plan.target_id:
+                self.target.add(p.stamp_ns, p)
+            else:
+                self._other(p, "i")
 
     def handlers(self, tracks: Mapping[str, Track]) -> dict[str, Callable[[Any, int], None]]:
         """Per truth role: take a deserialised message (and its log time)."""
         plan = self.plan
 
         def target(msg: Any, log_ns: int) -> None:
-            assert plan.target_layout is not None
+            if plan.target_layout is None or plan.imported:  # the sidecar's truth is used
+                tracks["truth_target"].add(log_ns, None)
+                return
             found = people(msg, plan.target_layout, log_ns, use_header=self.use_header)
             tracks["truth_target"].add(self._stamp(found, log_ns), None)
             for p in found:
@@ -421,18 +475,15 @@ class TruthFeed:
                     self._other(p, "t")
 
         def others(msg: Any, log_ns: int) -> None:
-            assert plan.others_layout is not None
+            if plan.others_layout is None or plan.imported:
+                tracks["truth_others"].add(log_ns, None)
+                return
             found = people(msg, plan.others_layout, log_ns, use_header=self.use_header)
             tracks["truth_others"].add(self._stamp(found, log_ns), None)
             for p in found:
                 self._other(p, "o")
 
-        out: dict[str, Callable[[Any, int], None]] = {}
-        if plan.target_layout is not None:
-            out["truth_target"] = target
-        if plan.others_layout is not None:
-            out["truth_others"] = others
-        return out
+        return {"truth_target": target, "truth_others": others}
 
     def _stamp(self, found: Sequence[Person], log_ns: int) -> int:
         if found and found[0].stamp_ns != log_ns:
@@ -522,7 +573,10 @@ def truth_info(plan: TruthPlan, stats: TruthStats) -> dict[str, Any] | None:
     """The ``truth`` block of ``replay info --json``; None when the recording has no truth."""
     if plan.target_topic is None and plan.others_topic is None and not plan.candidates:
         return None
-    return {**plan.to_dict(), **stats.to_dict()}
+    out = {**plan.to_dict(), **stats.to_dict()}
+    if plan.imported:
+        out["stamps"] = "the imported file"
+    return out
 
 
 def truth_lines(block: Mapping[str, Any] | None) -> list[str]:
@@ -532,8 +586,10 @@ def truth_lines(block: Mapping[str, Any] | None) -> list[str]:
     out = []
     if block.get("target"):
         ident = block.get("target_id")
+        what = (f"{block['target_type']}: {block['target_layout']}" if block.get("target_type")
+                else f"{block.get('points')} imported points")
         out.append(f"target {block['target']}{'#' + str(ident) if ident is not None else ''} "
-                   f"({block['target_type']}: {block['target_layout']})"
+                   f"({what})"
                    + (f"; {block['how']}" if block.get("how") else ""))
     ids = block.get("ids") or {}
     if len(ids) > 1:

@@ -165,4 +165,7 @@ def suggest(
 
 
 def register(app: typer.Typer) -> None:
+    from replay.cli import annotate_io
+
+    annotate_io.register(annotate_app)
     app.add_typer(annotate_app, name="annotate")
