@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +82,7 @@ class TruthBag:
     tf: bool = False  # /tf odom->base_footprint (the robot's pose)
     robot_mps: float = 0.0  # forward speed of the robot in odom
     scan_frame: str = "laser"
+    also: str | None = None  # a second truth kind published beside the first (same people)
 
 
 def register(store: Any) -> None:
@@ -176,11 +177,12 @@ def _in_frame(spec: TruthBag, xy_laser: tuple[float, float], robot_x: float
 
 def write_truth_bag(path: Path, spec: TruthBag) -> Path:
     """Write a laser recording with truth of ``spec.kind``; returns ``path``."""
-    msgtype, topic = KINDS[spec.kind]
+    kinds = [spec.kind] + ([spec.also] if spec.also else [])
     with RecordingWriter(path, spec.fmt) as w:
         register(w.store)
         w.add_topic("/scan", "sensor_msgs/msg/LaserScan")
-        w.add_topic(topic, msgtype)
+        for kind in kinds:
+            w.add_topic(KINDS[kind][1], KINDS[kind][0])
         if spec.tf:
             w.add_topic("/tf", "tf2_msgs/msg/TFMessage")
         persons = [TARGET, OTHER][:len(spec.ids)]
@@ -195,6 +197,7 @@ def write_truth_bag(path: Path, spec: TruthBag) -> Path:
                 range_min=0.05, range_max=5.6, ranges=ranges(persons)))
             people = [(i, *_in_frame(spec, person_xy(p), robot_x))
                       for i, p in zip(spec.ids, persons, strict=False)]
-            for msg in _messages(w, spec, stamp, people):
-                w.write(topic, stamp + 2, msg)
+            for kind in kinds:
+                for msg in _messages(w, replace(spec, kind=kind), stamp, people):
+                    w.write(KINDS[kind][1], stamp + 2, msg)
     return path
