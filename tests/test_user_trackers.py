@@ -1,0 +1,90 @@
+"""The user's own tracker: ``-t module:Class``, entry points, its config, bad specs (replay.plugins).
+
+The example tracker (examples/nearest_tracker.py) runs through the CLI in its own worker
+process, like the built-ins.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from truth_bags import TruthBag, write_truth_bag
+from typer.testing import CliRunner
+
+import replay.config as config_mod
+import replay.plugins as plugins
+import replay.trackers.base as base
+from replay.cli import app
+from replay.writers import BagFormat
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SPEC = "nearest_tracker:NearestObject"
+
+
+@pytest.fixture(autouse=True)
+def examples_importable(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """The examples folder on sys.path; the registries restored after each test."""
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    saved = (dict(base._REGISTRY), dict(config_mod.TRACKER_CONFIGS), dict(plugins._SPECS))
+    yield
+    for live, old in zip((base._REGISTRY, config_mod.TRACKER_CONFIGS, plugins._SPECS), saved,
+                         strict=True):
+        live.clear()
+        live.update(old)  # type: ignore[attr-defined]
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_truth_bag(tmp_path_factory.mktemp("bags") / "leg.bag",
+                           TruthBag(kind="leg_person", fmt=BagFormat.ROS1))
+
+
+def run(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(app, ["run", *args])
+    return result.exit_code, result.output
+
+
+def test_example_tracker_runs_through_the_cli(bag: Path, tmp_path: Path) -> None:
+    code, out = run(str(bag), "-t", SPEC, "--set", "nearest.gate_m=0.4", "--log-level", "off",
+                    "--out", str(tmp_path))
+    assert code == 0, out
+    assert "nearest: tracking 20" in out
+    assert "correct 100%" in out
+    summary = json.loads((tmp_path / "leg" / "summary.json").read_text())
+    entry = summary["trackers"]["nearest"]
+    assert entry["config"]["gate_m"] == 0.4
+    assert entry["clear_mot"]["mota"] == 1.0
+    assert (tmp_path / "leg" / "nearest.parquet").is_file()
+
+
+def test_example_tracker_gets_the_rerun_logging(bag: Path, tmp_path: Path) -> None:
+    rrd = tmp_path / "x.rrd"
+    code, out = run(str(bag), "-t", SPEC, "--rrd", str(rrd), "--out", str(tmp_path))
+    assert code == 0, out
+    assert rrd.stat().st_size > 0
+
+
+def test_entry_point_name(bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(plugins, "_entry_points", lambda: {"nearby": SPEC})
+    code, out = run(str(bag), "-t", "nearby", "--log-level", "off", "--out", str(tmp_path))
+    assert code == 0, out
+    assert (tmp_path / "leg" / "nearby.parquet").is_file()
+    assert "nearby: tracking 20" in out
+
+
+@pytest.mark.parametrize(("spec", "why"), [
+    ("no_such_module_xyz:Thing", "no module 'no_such_module_xyz'"),
+    ("nearest_tracker:Missing", "module 'nearest_tracker' has no 'Missing'"),
+    ("json:JSONDecoder", "not a tracker (no reset or step method)"),
+    ("json:dumps", "'dumps' is not a class"),
+    ("nearest_tracker:", "expected a name or package.module:Class"),
+    ("no_such_tracker", "unknown tracker 'no_such_tracker'"),
+])
+def test_bad_spec_is_one_line_exit_2(bag: Path, tmp_path: Path, spec: str, why: str) -> None:
+    code, out = run(str(bag), "-t", spec, "--log-level", "off", "--out", str(tmp_path))
+    assert code == 2
+    lines = out.strip().splitlines()
+    assert len(lines) == 1 and spec in lines[0] and why in lines[0], out
