@@ -71,37 +71,45 @@ def test_laser_only_bag_is_scored_by_time_with_mota(field_bag: Path, tmp_path: P
     assert mot["mota"] == 1 - 0 / 40
     # alg1 reports no person tracks: its estimate is its one hypothesis, the other is missed
     alg1 = summary["trackers"]["alg1"]["clear_mot"]
-    assert alg1["misses"] == 20 and alg1["mota"] == pytest.approx(1 - 20 / 40)
+    assert alg1["misses"] == 20
+    assert alg1["mota"] == pytest.approx(1 - 20 / 40)
     code, out = cli("score", str(tmp_path / "clicked"), "--json")
     assert code == 0, out
     doc = json.loads(out)
     rows = {r["tracker"]: r for r in doc["runs"]}
-    assert rows["nearest"]["mota"] == 1.0 and rows["nearest"]["mu_basis"] == "time"
+    assert rows["nearest"]["mota"] == 1.0
+    assert rows["nearest"]["mu_basis"] == "time"
     assert doc["groups"]["alg1"]["all"]["clear_mot"]["misses"] == 20
     assert doc["groups"]["nearest"]["all"]["mu"] == pytest.approx(0.5 * (1 + 1.9 / 1.9 - 0))
     code, out = cli("score", str(tmp_path / "clicked"))
-    assert code == 0 and "time" in out
+    assert code == 0
+    assert "time" in out
 
 
 def test_ros2_bag_with_tf_keeps_the_distance_basis(tmp_path: Path) -> None:
     bag = write_truth_bag(tmp_path / "people", TruthBag(
         kind="people", fmt=BagFormat.MCAP, ids=(3, 4), frame="laser", tf=True, robot_mps=0.5))
     code, out = cli("info", str(bag))
-    assert code == 0 and "the scan's frame -> odom through the pose" in out
+    assert code == 0
+    assert "the scan's frame -> odom through the pose" in out
     code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out", str(tmp_path))
     assert code == 0, out
     entry = json.loads((tmp_path / "people" / "summary.json").read_text())["trackers"]["nearest"]
     assert entry["paper"]["mu_basis"] == "distance"
     # the target walks with the robot: 0.05 m per scan over 19 scans
     assert entry["paper"]["L_m"] == pytest.approx(19 * 0.05)
-    assert entry["clear_mot"]["objects"] == 40 and entry["clear_mot"]["mota"] == 1.0
+    assert entry["clear_mot"]["objects"] == 40
+    assert entry["clear_mot"]["mota"] == 1.0
 
 
 def test_truth_target_picks_a_topic_and_id(field_bag: Path, tmp_path: Path) -> None:
     code, out = cli("info", str(field_bag), "--topic", "truth_target=/annotated_person#9")
-    assert code == 0 and "target /annotated_person#9" in out and "chosen with #9" in out
+    assert code == 0
+    assert "target /annotated_person#9" in out
+    assert "chosen with #9" in out
     code, out = cli("info", str(field_bag), "--topic", "truth_target=/scan")
-    assert code == 0 and "carries no pose or position" in out
+    assert code == 0
+    assert "carries no pose or position" in out
 
 
 def test_annotate_import_export(field_bag: Path, tmp_path: Path) -> None:
@@ -117,23 +125,27 @@ def test_annotate_import_export(field_bag: Path, tmp_path: Path) -> None:
     assert "20 truth points (seconds from the start, 0.00 to 1.90 s; ids: 3)" in out
     code, out = cli("info", str(bag), "--json")
     truth = json.loads(out)["truth"]
-    assert truth["source"] == "sidecar" and truth["target_id"] == "3"
+    assert truth["source"] == "sidecar"
+    assert truth["target_id"] == "3"
     assert truth["frames_with_truth"] == 20
     code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out", str(tmp_path))
-    assert code == 0 and "FP 100%" in out  # the tracker follows the real target
+    assert code == 0
+    assert "FP 100%" in out
     df = __import__("pandas").read_parquet(tmp_path / "copy" / "nearest.parquet")
     assert df["truth_x_m"].iloc[0] == pytest.approx(ox + LASER_X_M)
     # export: every truth point, absolute ns; importing it again gives the same points
     out_csv = tmp_path / "out.csv"
     code, out = cli("annotate", "export", str(bag), "-o", str(out_csv))
-    assert code == 0 and "20 rows" in out
+    assert code == 0
+    assert "20 rows" in out
     lines = out_csv.read_text().splitlines()
     assert lines[0].startswith("record,id,tracker,kind,t_ns")
     assert lines[1].startswith(f"truth,,,,{T0_NS + 1},")  # the first message's log time
     side = bag.with_name(bag.name + ".annotations.json")
     before = json.loads(side.read_text())["truth"]["points"]
     code, out = cli("annotate", "import", str(bag), str(out_csv))
-    assert code == 0 and "(nanoseconds" in out
+    assert code == 0
+    assert "(nanoseconds" in out
     assert json.loads(side.read_text())["truth"]["points"] == before
     assert side.with_name(side.name + ".bak").is_file()
     # an annotation added later keeps the truth
@@ -152,16 +164,21 @@ def test_import_keeps_the_safety_rules(field_bag: Path, tmp_path: Path) -> None:
     other = write_truth_bag(tmp_path / "other.bag", TruthBag(duration_s=1.0))
     shutil.copyfile(other, bag)  # the recording changed under its sidecar
     code, out = cli("annotate", "import", str(bag), str(good))
-    assert code == 2 and "does not match the recording" in out
+    assert code == 2
+    assert "does not match the recording" in out
     assert cli("annotate", "import", str(bag), str(good), "--force")[0] == 0
     bad = tmp_path / "bad.csv"
     bad.write_text("stamp,x\n1,2\n")
     text = side.read_text()
     code, out = cli("annotate", "import", str(bag), str(bad))
-    assert code == 2 and "bad.csv" in out and "needs a stamp, x and y" in out
+    assert code == 2
+    assert "bad.csv" in out
+    assert "needs a stamp, x and y" in out
     assert side.read_text() == text  # nothing written
     side.write_text(text.replace('"points"', '"pts"'))
     code, out = cli("annotate", "import", str(bag), str(good))
-    assert code == 2 and "'truth' must be an object with a 'points' list" in out
+    assert code == 2
+    assert "'truth' must be an object with a 'points' list" in out
     code, out = cli("annotate", "export", str(tmp_path / "none.bag"), "-o", str(tmp_path / "x"))
-    assert code == 2 and "no annotation file" in out
+    assert code == 2
+    assert "no annotation file" in out

@@ -42,11 +42,13 @@ def test_without_odometry_l_and_L_are_times() -> None:
     # scored frames 2..9; the run ends at frame 7: l = 7 - 2 s, L = 9 - 2 s
     assert p["l_s"] == pytest.approx(7 - 2)
     assert p["L_s"] == pytest.approx(9 - 2)
-    assert p["l_m"] is None and p["L_m"] is None
+    assert p["l_m"] is None
+    assert p["L_m"] is None
     assert "mu_basis time" in s.note
     group = mu([{**p, "scored": True}])
     assert group["mu_basis"] == "time"
-    assert group["sum_l_s"] == pytest.approx(5.0) and group["sum_L_s"] == pytest.approx(7.0)
+    assert group["sum_l_s"] == pytest.approx(5.0)
+    assert group["sum_L_s"] == pytest.approx(7.0)
     assert group["mu"] == pytest.approx(0.5 * (1 + 5 / 7 - 1 / 1))
 
 

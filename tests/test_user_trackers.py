@@ -1,4 +1,4 @@
-"""The user's own tracker: ``-t module:Class``, entry points, its config, bad specs (replay.plugins).
+"""The user's own tracker: ``-t module:Class``, entry points, config, bad specs (replay.plugins).
 
 The example tracker (examples/nearest_tracker.py) runs through the CLI in its own worker
 process, like the built-ins.
@@ -87,4 +87,6 @@ def test_bad_spec_is_one_line_exit_2(bag: Path, tmp_path: Path, spec: str, why: 
     code, out = run(str(bag), "-t", spec, "--log-level", "off", "--out", str(tmp_path))
     assert code == 2
     lines = out.strip().splitlines()
-    assert len(lines) == 1 and spec in lines[0] and why in lines[0], out
+    assert len(lines) == 1, out
+    assert spec in lines[0]
+    assert why in lines[0]
