@@ -179,3 +179,15 @@ def test_an_override_without_a_position_is_refused(tmp_path: Path) -> None:
     path = _bag(tmp_path, TruthBag(kind="pose", fmt=BagFormat.MCAP))
     with pytest.raises(RoleError, match="carries no pose or position"):
         _frames(path, TopicsConfig(truth_target="/scan"))
+
+
+def test_person_types_without_a_recorded_definition() -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    from replay.sources.base import _from_fallback
+
+    typs = _from_fallback("spencer_tracking_msgs/msg/TrackedPersons",
+                          get_typestore(Stores.ROS2_JAZZY))
+    assert "spencer_tracking_msgs/msg/TrackedPerson" in typs
+    assert "geometry_msgs/msg/PoseWithCovariance" in typs
+    assert layout_of("spencer_tracking_msgs/msg/TrackedPersons", typs) is not None

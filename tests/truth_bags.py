@@ -7,7 +7,8 @@ second person at bearing -0.8 rad with its near side at 1.8 m (the truth is put 
 without a header, one person per message or a list of them.
 
 Types the distro typestores lack (leg_tracker, people_msgs, spencer_tracking_msgs) are
-registered from their message definitions, so the writers store the definitions in the bag.
+registered from their message definitions (replay.truth_types), so the writers store the
+definitions in the bag.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import get_types_from_msg
 
+from replay.truth_types import DEFINITIONS
 from replay.writers import BagFormat, RecordingWriter
 
 NS = 1_000_000_000
@@ -36,25 +38,6 @@ DEPTH_M = 0.2
 #: The profile's laser offset in base_footprint (tiago-webcam): x 0.202 m.
 LASER_X_M = 0.202
 
-DEFINITIONS = {
-    "leg_tracker/msg/Person": "geometry_msgs/Pose pose\nuint32 id\n",
-    "leg_tracker/msg/PersonArray": "std_msgs/Header header\nleg_tracker/Person[] people\n",
-    "people_msgs/msg/Person": ("string name\ngeometry_msgs/Point position\n"
-                               "geometry_msgs/Point velocity\nfloat64 reliability\n"
-                               "string[] tagnames\nstring[] tags\n"),
-    "people_msgs/msg/People": "std_msgs/Header header\npeople_msgs/Person[] people\n",
-    "people_msgs/msg/PositionMeasurement": (
-        "std_msgs/Header header\nstring name\nstring object_id\ngeometry_msgs/Point pos\n"
-        "float64 reliability\nfloat64[9] covariance\nbyte initialization\n"),
-    "people_msgs/msg/PositionMeasurementArray": (
-        "std_msgs/Header header\npeople_msgs/PositionMeasurement[] people\n"
-        "float32[] cooccurrence\n"),
-    "spencer_tracking_msgs/msg/TrackedPerson": (
-        "uint64 track_id\nbool is_occluded\nbool is_matched\nuint64 detection_id\n"
-        "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n"),
-    "spencer_tracking_msgs/msg/TrackedPersons": (
-        "std_msgs/Header header\nspencer_tracking_msgs/TrackedPerson[] tracks\n"),
-}
 #: Truth kind -> (message type, topic).
 KINDS = {
     "leg_person": ("leg_tracker/msg/Person", "/annotated_person"),
@@ -155,6 +138,7 @@ def _messages(w: RecordingWriter, spec: TruthBag, stamp: int,
         return [t["spencer_tracking_msgs/msg/TrackedPersons"](header=header, tracks=[
             t["spencer_tracking_msgs/msg/TrackedPerson"](
                 track_id=i, is_occluded=False, is_matched=True, detection_id=0,
+                age=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
                 pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(store, x, y),
                                                                 covariance=cov),
                 twist=t["geometry_msgs/msg/TwistWithCovariance"](

@@ -263,6 +263,10 @@ def _from_fallback(msgtype: str, fallback: Typestore | None) -> dict[str, Any]:
     if fallback is None or msgtype not in fallback.fielddefs:
         if msgtype in {"tf2_msgs/msg/TFMessage", "tf/msg/tfMessage"}:
             return dict(get_types_from_msg(_TF_MSG, msgtype))
+        from replay.truth_types import DEFINITIONS
+
+        if msgtype in DEFINITIONS and fallback is not None:  # person types (replay.truth)
+            return _known_person_type(msgtype, DEFINITIONS, fallback)
         raise KeyError(f"no definition of {msgtype} in the recording or the default typestore")
     out: dict[str, Any] = {}
     todo = [msgtype]
@@ -272,6 +276,23 @@ def _from_fallback(msgtype: str, fallback: Typestore | None) -> dict[str, Any]:
             continue
         out[name] = fallback.fielddefs[name]
         todo.extend(_referenced(out[name]))
+    return out
+
+
+def _known_person_type(msgtype: str, texts: dict[str, str], fallback: Typestore
+                       ) -> dict[str, Any]:
+    """A person type from replay.truth_types with the types it uses (theirs or the distro's)."""
+    out: dict[str, Any] = {}
+    todo = [msgtype]
+    while todo:
+        name = todo.pop()
+        if name in out:
+            continue
+        if name in texts:
+            out.update(get_types_from_msg(texts[name], name))
+            todo.extend(_referenced(out[name]))
+        else:
+            out.update(_from_fallback(name, fallback))
     return out
 
 
