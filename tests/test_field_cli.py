@@ -84,6 +84,16 @@ def test_laser_only_bag_is_scored_by_time_with_mota(field_bag: Path, tmp_path: P
     code, out = cli("score", str(tmp_path / "clicked"))
     assert code == 0
     assert "time" in out
+    code, out = cli("report", str(tmp_path / "clicked"), "--out", str(tmp_path / "rep"),
+                    "--group-by", "scenario", "--bootstrap", "100")
+    assert code == 0, out
+    table = (tmp_path / "rep" / "table1.md").read_text()
+    basis = next(line for line in table.splitlines() if line.startswith("| mu basis"))
+    assert basis.count("time") == 2
+    mota = next(line for line in table.splitlines() if line.startswith("| MOTA"))
+    assert "0.500" in mota
+    assert "1.000" in mota
+    assert "Average scored time L, s" in table
 
 
 def test_ros2_bag_with_tf_keeps_the_distance_basis(tmp_path: Path) -> None:
