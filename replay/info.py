@@ -211,6 +211,7 @@ def _role_problems(result: RoleResult, info: RecordingInfo) -> None:
         info.problems.append("no odometry topic: the pose comes from tf odom->base_footprint, "
                              "where there is one")
     imported = bool(info.truth and info.truth.get("source") == "sidecar")
-    if roles.truth_target is None and roles.truth_others is None and not imported:
+    if (roles.truth_target is None and roles.truth_others is None and not imported
+            and "truth_target" not in result.errors):
         info.problems.append("no truth (no topic named ground_truth, people_tracked, person or "
                              "annotation with a pose or position): runs are scored by annotations")
