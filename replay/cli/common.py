@@ -51,7 +51,8 @@ def setup_logging(verbose: bool = False) -> None:
 
 TOPIC_HELP = (
     "Override a topic role: ROLE=TOPIC, ROLE one of scan, image, camera_info, odom, tf, "
-    "tf_static, truth_target, truth_others (repeatable)."
+    "tf_static, truth_target, truth_others (repeatable); truth_target=TOPIC#ID also picks "
+    "the person."
 )
 
 
