@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from replay.config import Alg1Config, FramesConfig, MilConfig, N0Columns
-from replay.legs_config import LegsConfig
 from replay.fusion_config import FusionConfig
+from replay.legs_config import LegsConfig
 from replay.lrf_image import laser_to_px, lrf_image, patch_stack, round_px
 from replay.rig import Rig, load_profile
 from replay.trackers import create

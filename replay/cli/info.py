@@ -21,6 +21,7 @@ from replay.cli.common import (
 )
 from replay.config import ReplayConfig, apply_overrides
 from replay.info import RecordingInfo, recording_info
+from replay.truth import truth_lines
 
 
 def _fmt(v: Any) -> str:
@@ -50,6 +51,8 @@ def print_info(info: RecordingInfo, console: Console) -> None:
         value = getattr(info, key)
         facts.add_row(key, ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()) if value else "-")
     facts.add_row("rig", info.rig_source or "-")
+    for line in truth_lines(info.truth):
+        facts.add_row("truth", line)
     console.print(facts)
     if info.problems:
         console.print("[bold yellow]problems[/bold yellow]")

@@ -29,6 +29,7 @@ from replay.cli.common import (
     handle_errors,
     topic_overrides,
 )
+from replay.cli.scored import lengths, mot_line
 from replay.config import load_config
 from replay.errors import ConfigError
 
@@ -123,12 +124,14 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
         paper, cont = entry["paper"], entry["continuous"]
         lines.append(f"  paper: mu {_mu(paper)}, correct {_share(cont.get('share_correct'))}, "
                      f"longest lock {_seconds(cont.get('longest_lock_s'))} "
-                     f"(ended by {paper.get('ended_by')}, l/L "
-                     f"{_metres(paper.get('l_m'))}/{_metres(paper.get('L_m'))} m, "
+                     f"(ended by {paper.get('ended_by')}, {lengths(paper)}, "
                      f"fp {paper.get('fp')})")
         lines.append(f"  continuous: correct {_share(cont.get('share_correct'))}, "
                      f"FP {_share(cont.get('share_false_positive'))}, "
                      f"lost {_share(cont.get('share_lost'))}")
+        mot = mot_line(entry.get("clear_mot"))
+        if mot:
+            lines.append(f"  {mot}")
     return lines
 
 
@@ -142,7 +145,8 @@ def run(
         help="Recording (bag, bag folder, .db3, .mcap). Default: the first sample in recordings/.",
         show_default=False)] = None,
     tracker: Annotated[list[str] | None, typer.Option(
-        "--tracker", "-t", help="Tracker to run (repeat for several). Default: alg1, fusion and mil.",
+        "--tracker", "-t", help="Tracker to run: a name, or package.module:Class for your own "
+        "(docs/trackers.md); repeat for several. Default: alg1, fusion and mil.",
         show_default=False)] = None,
     config: Annotated[Path | None, typer.Option(
         "--config", help="TOML config file.", show_default=False)] = None,
@@ -177,6 +181,7 @@ def run(
         "--log-level", help="How much goes to Rerun; off writes no Rerun output.")] = Level.FULL,
 ) -> None:
     """Replay a recording through trackers; write tables, summary.json and a Rerun file."""
+    from replay.plugins import resolve_trackers
     from replay.runner import run_folder, run_replay
     from replay.samples import default_sample
 
@@ -187,10 +192,10 @@ def run(
     check_window(start, end)
     if web_port is not None and not 0 < web_port < 65536:
         raise ConfigError(f"--web-port {web_port}: expected a port number 1..65535")
+    trackers = resolve_trackers(list(tracker) if tracker else list(DEFAULT_TRACKERS))
     cfg = load_config(config, [*(overrides or ()), *topic_overrides(topic),
                                *frame_overrides(rig, clock)])
     recording = path if path is not None else default_sample()
-    trackers = list(tracker) if tracker else list(DEFAULT_TRACKERS)
 
     sinks: list[Any] = []
     rerun_sink = None
