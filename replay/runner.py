@@ -203,7 +203,7 @@ def run_replay(
                                            cfg.seed)
         sha256 = recording_sha256 or recording_hash(path)
         tables = {name: run_dir / f"{name}.parquet" for name in names}
-        writers = {name: TableWriter(tables[name]) for name in names}
+        writers = {name: TableWriter(tables[name], meta.rig) for name in names}
         run_meta = RunMeta(
             recording_path=path, recording_name=meta.name, recording_sha256=sha256,
             recording_format=meta.format, rig=meta.rig, config=cfg, trackers=tuple(names),

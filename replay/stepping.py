@@ -26,6 +26,7 @@ import replay.errors as errors_mod
 from replay.config import FramesConfig
 from replay.errors import ReplayError
 from replay.frames import open_frames
+from replay.inspection import inspect_step
 from replay.rig import Rig
 from replay.trackers.base import TrackStep
 from replay.types import Frame
@@ -95,7 +96,8 @@ def _worker(job: Job, out: Any) -> None:
             reset(tracker, fs.meta.rig, job.config, job.seed)
             batch: list[TrackStep] = []
             for frame in fs:
-                batch.append(tracker.step(frame))
+                step = inspect_step(tracker, frame, tracker.step(frame), fs.meta.rig, job.config)
+                batch.append(step)
                 if len(batch) >= BATCH_STEPS:
                     out.put(("steps", batch))
                     batch = []
@@ -130,10 +132,12 @@ class LocalSteps:
     def __init__(self, name: str, module: str, rig: Rig, config: Any, seed: int = 0) -> None:
         self.name = name
         self.tracker = new_tracker(name, module)
+        self.rig, self.config = rig, config
         reset(self.tracker, rig, config, seed)
 
     def step_for(self, frame: Frame) -> TrackStep:
-        return _check_step(self.name, frame, self.tracker.step(frame))
+        step = inspect_step(self.tracker, frame, self.tracker.step(frame), self.rig, self.config)
+        return _check_step(self.name, frame, step)
 
     def finish(self) -> None:
         return None

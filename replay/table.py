@@ -19,6 +19,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from replay.atomic import atomic_path
+from replay.rig import Rig
+from replay.trackers.base import RhoTerms, TrackStep
 from replay.sinks import ScoredStep
 from replay.types import Frame
 
@@ -50,15 +52,57 @@ COLUMNS: dict[str, pa.DataType] = {
     "target_col_px": pa.float64(),
     **{f"n{i}": pa.float64() for i in range(1, 8)},
     "events": pa.string(),
+    # rho at the truth (best within 0.2 m of it) and at the chosen point, as weighted terms
+    # lambda_i * n_i (replay.inspection); NaN for trackers without rho.
+    "truth_rho": pa.float64(),
+    **{f"truth_n{i}": pa.float64() for i in range(8)},
+    "chosen_rho": pa.float64(),
+    **{f"chosen_n{i}": pa.float64() for i in range(8)},
+    "has_c_p": pa.bool_(),
+    "has_c_tau": pa.bool_(),
+    # Valid scan returns within TRUTH_VISIBLE_M of the truth (-1 without truth or rig), and
+    # whether the truth lies inside the tracker's motion gate (NaN without a gate).
+    "truth_returns": pa.int64(),
+    "truth_in_gate": pa.float64(),
 }
 SCHEMA = pa.schema(list(COLUMNS.items()))
+
+#: Radius (m) around the truth within which scan returns count as seeing the person.
+TRUTH_VISIBLE_M = 0.4
 
 #: Rows per parquet row group; fixed so that identical runs give identical files.
 ROW_GROUP_ROWS = 4096
 
 
-def row(frame: Frame, scored: ScoredStep) -> dict[str, Any]:
-    """One table row for ``frame`` and one tracker's scored step."""
+def _terms_cells(prefix: str, terms: RhoTerms | None) -> dict[str, float]:
+    vals = terms.terms if terms is not None else (NAN,) * 8
+    out = {f"{prefix}_rho": float(terms.rho) if terms is not None else NAN}
+    out.update({f"{prefix}_n{i}": float(v) for i, v in enumerate(vals)})
+    return out
+
+
+def _truth_cells(frame: Frame, step: TrackStep, rig: Rig | None) -> dict[str, Any]:
+    """Scan returns near the truth and whether the gate holds it, in the laser frame."""
+    from replay.inspection import truth_in_laser
+
+    truth = truth_in_laser(frame, rig) if rig is not None else None
+    if truth is None:
+        return {"truth_returns": -1, "truth_in_gate": NAN}
+    pts = frame.scan.points_xy[frame.scan.valid]
+    near = np.hypot(pts[:, 0] - truth[0], pts[:, 1] - truth[1]) <= TRUTH_VISIBLE_M
+    inside = NAN
+    gate = step.gate
+    if gate is not None:
+        d = np.asarray(truth) - np.asarray(gate.center_xy_m)
+        try:
+            inside = float(float(d @ np.linalg.solve(np.asarray(gate.cov), d)) <= gate.chi2)
+        except np.linalg.LinAlgError:
+            inside = NAN
+    return {"truth_returns": int(near.sum()), "truth_in_gate": inside}
+
+
+def row(frame: Frame, scored: ScoredStep, rig: Rig | None = None) -> dict[str, Any]:
+    """One table row for ``frame`` and one tracker's scored step (``rig`` for truth cells)."""
     step = scored.step
     tx, ty = step.target_xy_m if step.target_xy_m is not None else (NAN, NAN)
     ox, oy = scored.odom_xy_m if scored.odom_xy_m is not None else (NAN, NAN)
@@ -97,14 +141,20 @@ def row(frame: Frame, scored: ScoredStep) -> dict[str, Any]:
     }
     for i, v in enumerate(feats, start=1):
         out[f"n{i}"] = float(v)
+    out.update(_terms_cells("truth", step.truth_terms))
+    out.update(_terms_cells("chosen", step.chosen_terms))
+    out["has_c_p"] = step.c_p is not None
+    out["has_c_tau"] = step.c_tau is not None
+    out.update(_truth_cells(frame, step, rig))
     return out
 
 
 class TableWriter:
     """Streams rows into ``path`` (a context manager); the file appears only on a clean exit."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, rig: Rig | None = None) -> None:
         self.path = Path(path)
+        self.rig = rig
         self.rows = 0
         self._buffer: dict[str, list[Any]] = {name: [] for name in COLUMNS}
         self._stack = contextlib.ExitStack()
@@ -117,7 +167,7 @@ class TableWriter:
         return self
 
     def add(self, frame: Frame, scored: ScoredStep) -> None:
-        for name, value in row(frame, scored).items():
+        for name, value in row(frame, scored, self.rig).items():
             self._buffer[name].append(value)
         self.rows += 1
         if len(self._buffer["frame"]) >= ROW_GROUP_ROWS:

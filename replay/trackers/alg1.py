@@ -29,7 +29,7 @@ from replay.config import Alg1Config
 from replay.errors import ConfigError, ReplayError
 from replay.lrf_image import LrfImage, laser_to_px, lrf_image, patch_stack, px_to_laser, round_px
 from replay.rig import Rig
-from replay.trackers.base import Box, Event, Features, State, TrackStep, register
+from replay.trackers.base import Box, Event, Features, RhoTerms, State, TrackStep, register
 from replay.trackers.camera import (
     CpBoxes,
     Hist,
@@ -111,6 +111,7 @@ class Alg1Tracker:
         self._img: LrfImage | None = None
         self._hs: HsImage | None = None
         self._tau_hist: Hist | None = None
+        self._frame_index: int | None = None
 
     # ------------------------------------------------------------------ evaluation
 
@@ -124,6 +125,23 @@ class Alg1Tracker:
         boxes = self._boxes(pts)
         cam = camera_terms(self._hs, boxes, self._s_hist, self._tau_hist, cfg.sigma_2)
         return Evaluation(pts, rho_terms(self._ref, feats, cam, cfg), cam, feats, boxes)
+
+    def probe(self, frame: Frame, xy_m: tuple[float, float]) -> RhoTerms | None:
+        """rho and its terms at a laser-frame point of the frame just stepped (base.Probing)."""
+        return self.probe_many(frame, [xy_m])[0]
+
+    def probe_many(self, frame: Frame, xy_m: npt.ArrayLike) -> list[RhoTerms | None]:
+        """:meth:`probe` at (M, 2) points in one vectorised :meth:`evaluate`.
+
+        None everywhere before P exists (state ``init``) or for another frame than the last one
+        stepped: the LRF_img, C_tau and image behind rho are those of that step.
+        """
+        pts = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+        if self._ref is None or self._img is None or frame.index != self._frame_index:
+            return [None] * len(pts)
+        ev = self.evaluate(round_px(laser_to_px(pts, self._cfg.lrf)))
+        return [RhoTerms(float(r), tuple(float(v) for v in t))  # type: ignore[arg-type]
+                for r, t in zip(ev.rho, ev.terms, strict=True)]
 
     def _boxes(self, px: IntArray) -> CpBoxes:
         assert self._rig is not None
@@ -139,6 +157,7 @@ class Alg1Tracker:
 
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg
+        self._frame_index = frame.index
         self._img = lrf_image(frame.scan, cfg.lrf)
         bgr = image_bgr(frame)
         self._hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None

@@ -171,6 +171,8 @@ class TrackStep:
     chosen_terms: RhoTerms | None = None
     #: rho and its terms at the truth, filled by the runner through ``Probing`` (never by step).
     truth_terms: RhoTerms | None = None
+    #: rho and its terms at the two best alternatives to the chosen point, filled by the runner.
+    runner_up_terms: tuple[RhoTerms, ...] = ()
 
 
 @runtime_checkable
