@@ -186,10 +186,13 @@ class ScoringConfig:
 
     fp_radius_m: float = 0.75
     lost_timeout_s: float = 2.0
+    #: Episodes of one kind closer than this are one episode (replay.attribution).
+    merge_gap_s: float = 0.5
 
     def __post_init__(self) -> None:
         _check(self.fp_radius_m > 0, "scoring.fp_radius_m must be > 0")
         _check(self.lost_timeout_s >= 0, "scoring.lost_timeout_s must be >= 0")
+        _check(self.merge_gap_s >= 0, "scoring.merge_gap_s must be >= 0")
 
 
 #: Tracker name -> its config class. A new tracker adds itself here via ``register_config``.

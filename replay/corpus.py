@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from replay.annotations import load_annotations
+from replay.attribution import CAUSES
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
 from replay.jsonable import jsonable
@@ -71,6 +72,8 @@ SCHEMA = "replay.score/1"
 GROUP_BYS = ("speed", "clothing", "scenario")
 CLOTHING_WORDS = ("trousers", "skirt", "dress", "pants")
 RECORDING_SUFFIXES = (".bag", ".mcap", ".db3")
+#: Episodes per kind and cause in each run row and group: ``fp_scoring`` .. ``lost_init``.
+CAUSE_COLUMNS = tuple(f"{k}_{c}" for k in ("fp", "lost") for c in CAUSES)
 #: Columns kept per frame for the report's plots.
 FRAME_COLUMNS = ("stamp_ns", "frame_class", "error_m", "odom_x_m", "odom_y_m", "truth_x_m",
                  "truth_y_m", "robot_x_m", "robot_y_m")
@@ -105,10 +108,13 @@ class CorpusScore:
     disagreements: list[dict[str, Any]]
     #: Per tracker, the per-frame columns of FRAME_COLUMNS over all runs (only when asked).
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+    #: Every false-positive and lost episode with its cause (replay.attribution), per run.
+    episodes: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return jsonable({"schema": SCHEMA, "group_by": self.group_by, "groups": self.groups,
-                          "runs": self.runs, "disagreements": self.disagreements})
+                          "runs": self.runs, "disagreements": self.disagreements,
+                          "episodes": self.episodes})
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
@@ -242,6 +248,14 @@ def read_table(path: Path) -> pd.DataFrame:
         raise OutputError(f"unreadable per-frame table ({type(err).__name__})", path=path) from err
 
 
+def cause_columns(episodes: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Episode counts per kind and cause, as the flat CAUSE_COLUMNS."""
+    out = dict.fromkeys(CAUSE_COLUMNS, 0)
+    for e in episodes:
+        out[f"{'fp' if e['kind'] == 'false_positive' else 'lost'}_{e['cause']}"] += 1
+    return out
+
+
 def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
                  scoring: ScoringConfig | None = None, keep_frames: bool = False,
                  ) -> list[tuple[dict[str, Any], list[dict[str, Any]], pd.DataFrame | None]]:
@@ -257,7 +271,8 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
         missing = {"stamp_ns"} - set(df.columns)
         if missing:
             raise OutputError(f"missing column(s) {sorted(missing)}", path=table_path)
-        s = score_run(df, cfg, tracker=tracker, annotations=annotations)
+        theta = run.summary.get("trackers", {}).get(tracker, {}).get("config", {}).get("theta")
+        s = score_run(df, cfg, tracker=tracker, annotations=annotations, theta=theta)
         stamps = df["stamp_ns"].to_numpy(dtype=np.int64)
         start_ns = int(stamps.min()) if len(stamps) else 0
         duration_s = float(stamps.max() - stamps.min()) / 1e9 if len(stamps) else 0.0
@@ -272,7 +287,11 @@ def score_folder(run: RunFolder, trackers: Sequence[str] = (), *,
                       else (s.paper["end_stamp_ns"] - start_ns) / 1e9),
             "duration_s": duration_s, "target_speed_mps": speed,
             "disagreements": len(s.disagreements), **s.continuous,
+            **cause_columns(s.episodes),
         }
+        # Taken out into CorpusScore.episodes by score_corpus; rows stay flat for CSV.
+        row["episodes"] = [{"recording": run.name, "tracker": tracker,
+                            "t_s": (e["start_ns"] - start_ns) / 1e9, **e} for e in s.episodes]
         dis = [{"recording": run.name, "tracker": tracker,
                 "t_s": (d["t_ns"] - start_ns) / 1e9,
                 "t_end_s": None if d["t_end_ns"] is None else (d["t_end_ns"] - start_ns) / 1e9,
@@ -304,6 +323,8 @@ def aggregate(runs: Sequence[Mapping[str, Any]], group_by: str | None
         agg["mean_robot_m"] = _mean(r.get("robot_m") for r in scored)
         agg["mean_l_m"] = _mean(r.get("l_m") for r in scored)
         agg["mean_L_m"] = _mean(r.get("L_m") for r in scored)
+        for key in CAUSE_COLUMNS:
+            agg[key] = int(sum(int(r.get(key) or 0) for r in scored))
         out.setdefault(tracker, {})[g] = agg
     return out
 
@@ -332,11 +353,13 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
     folders = resolve_runs(paths, trackers, replay_cfg=replay_cfg, runs_root=runs_root)
     rows: list[dict[str, Any]] = []
     dis: list[dict[str, Any]] = []
+    eps: list[dict[str, Any]] = []
     frames: dict[str, list[pd.DataFrame]] = {}
     for folder in folders:
         if progress is not None:
             progress(folder.name)
         for row, d, f in score_folder(folder, trackers, scoring=scoring, keep_frames=keep_frames):
+            eps.extend(row.pop("episodes", []))
             rows.append(row)
             dis.extend(d)
             if f is not None:
@@ -346,8 +369,9 @@ def score_corpus(paths: Sequence[Path], trackers: Sequence[str] = (), *,
                                                          if trackers else ""),
                           path=", ".join(str(p) for p in paths))
     rows.sort(key=lambda r: (r["tracker"], r["recording"]))
+    eps.sort(key=lambda e: (e["tracker"], e["recording"], e["start_ns"]))
     return CorpusScore(group_by, rows, aggregate(rows, group_by), dis,
-                       {t: pd.concat(v, ignore_index=True) for t, v in frames.items()})
+                       {t: pd.concat(v, ignore_index=True) for t, v in frames.items()}, eps)
 
 
 def ensure_run(recording: Path | None = None, trackers: Sequence[str] = ("alg1", "mil"), *,

@@ -154,10 +154,27 @@ class Report:
                     f"{_fmt(d['t_end_s'])} | {d['annotation'] or '(none)'} | "
                     f"{d['annotation_id'] or '-'} | {d['truth']} | {d['frames']} |")
             lines.append("")
+        lines += self._causes_lines()
         if self.paper_reference:
             lines += ["The `paper ...` columns are the paper's Table 1; `mu by Eq. 5` recomputes "
                       "mu from its printed inputs (alg1 real world: 0.98, printed 0.89).", ""]
         return "\n".join(lines)
+
+    def _causes_lines(self) -> list[str]:
+        """Episodes per cause and group (replay.attribution), false positives then losses."""
+        from replay.attribution import CAUSES
+
+        groups = [(t, g, agg) for t, gs in self.corpus.groups.items() for g, agg in gs.items()]
+        if not groups:
+            return []
+        lines = ["## Failure causes (episodes per cause)", "",
+                 "| tracker | group | kind | " + " | ".join(CAUSES) + " |",
+                 "|---|---|---|" + "---|" * len(CAUSES)]
+        for t, g, agg in groups:
+            for kind, key in (("false positive", "fp"), ("lost", "lost")):
+                cells = " | ".join(str(agg.get(f"{key}_{c}", 0)) for c in CAUSES)
+                lines.append(f"| {t} | {g} | {kind} | {cells} |")
+        return [*lines, ""]
 
     def csv(self) -> str:
         buf = io.StringIO()

@@ -240,7 +240,8 @@ def run_replay(
             entries = {}
             for name in names:
                 score = score_run(pd.read_parquet(tables[name]), cfg.scoring, tracker=name,
-                                  annotations=annotations)
+                                  annotations=annotations,
+                                  theta=getattr(cfg.tracker(name), "theta", None))
                 entries[name] = tracker_entry(score, cfg.tracker(name), states[name])
             summary = build_summary(
                 recording=path.resolve(), sha256=sha256, fmt=meta.format,

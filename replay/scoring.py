@@ -268,6 +268,8 @@ class RunScore:
     disagreements: list[dict[str, Any]] = field(default_factory=list)
     #: Why the run is unscored, or other remarks; "" when there is nothing to say.
     note: str = ""
+    #: Every (merged) false-positive and lost episode with its cause (replay.attribution).
+    episodes: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN becomes None)."""
@@ -383,12 +385,16 @@ def effective_classes(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = ""
 
 
 def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
-              annotations: Sequence[AnnotationEvent] = ()) -> RunScore:
+              annotations: Sequence[AnnotationEvent] = (), theta: float | None = None
+              ) -> RunScore:
     """Score one tracker's per-frame table by the paper's protocol plus the continuous metrics.
 
     Truth frames are classed again from the odom columns (:func:`classify_table`); ``annotations``
     (any trackers; those for ``tracker`` or ``"*"`` are used) class the truth-free frames.
+    ``theta`` (the tracker's acceptance threshold, if any) refines the causes of losses.
     """
+    from replay.attribution import episodes
+
     df = df.sort_values("stamp_ns", kind="stable").reset_index(drop=True) if len(df) else df
     if len(df) == 0:
         return RunScore(False, "none", dict(_UNSCORED_PAPER), {}, note="the table has no frames")
@@ -412,7 +418,9 @@ def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
     }
     continuous = _continuous(cls, err, stamps, dist_cum, robot_cum, has_truth)
     note = "" if has_truth else "distances are the robot's odometry path (no truth)"
-    return RunScore(True, source, paper, continuous, disagreements, note)
+    eps = episodes(table, merge_gap_s=cfg.merge_gap_s, theta=theta, classes=list(cls))
+    return RunScore(True, source, paper, continuous, disagreements, note,
+                    [e.to_dict() for e in eps])
 
 
 # --------------------------------------------------------------------------- mu

@@ -39,6 +39,7 @@ def tracker_entry(score: RunScore, config: Any, states: Mapping[str, int]) -> di
         "source": score.source,
         "note": score.note,
         "disagreements": score.disagreements,
+        "episodes": score.episodes,
         "states": state_counts(states),
     }
 

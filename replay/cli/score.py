@@ -72,6 +72,32 @@ def _to_csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _causes_table(corpus: Any) -> Table:
+    """Episodes per tracker, kind and cause over every run (replay.attribution)."""
+    from replay.attribution import CAUSES
+
+    table = Table(title="episodes by cause", show_edge=False, pad_edge=False)
+    for col in ("tracker", "kind", "episodes", *CAUSES):
+        table.add_column(col, justify="left" if col in ("tracker", "kind") else "right")
+    for t in sorted({r["tracker"] for r in corpus.runs}):
+        rows = [r for r in corpus.runs if r["tracker"] == t and r["scored"]]
+        for kind, key in (("FP", "fp"), ("lost", "lost")):
+            counts = [sum(int(r.get(f"{key}_{c}") or 0) for r in rows) for c in CAUSES]
+            table.add_row(t, kind, str(sum(counts)), *(str(n) for n in counts))
+    return table
+
+
+def _episodes_table(corpus: Any) -> Table:
+    table = Table(title="episodes", show_edge=False, pad_edge=False)
+    for col in ("tracker", "recording", "t s", "kind", "s", "cause", "detail"):
+        table.add_column(col, justify="right" if col in ("t s", "s") else "left")
+    for e in corpus.episodes:
+        table.add_row(e["tracker"], e["recording"], f"{e['t_s']:.1f}",
+                      "FP" if e["kind"] == "false_positive" else "lost",
+                      f"{e['duration_s']:.1f}", e["cause"], e["detail"])
+    return table
+
+
 @handle_errors
 def score(
     paths: PathsArg,
@@ -82,6 +108,8 @@ def score(
     as_csv: Annotated[bool, typer.Option(
         "--csv", help="Print the per-group table as CSV (with --runs: the per-run rows).")] = False,
     runs: Annotated[bool, typer.Option("--runs", help="With --csv: one row per run.")] = False,
+    episodes: Annotated[bool, typer.Option(
+        "--episodes", help="List every false-positive and lost episode with its cause.")] = False,
     config: ConfigOpt = None,
     runs_out: RunsOutOpt = Path("runs"),
 ) -> None:
@@ -107,6 +135,9 @@ def score(
                       _num(r["sum_l_m"], "{:.1f}"), _num(r["sum_L_m"], "{:.1f}"), _num(r["mu"]),
                       str(r["unscored"]))
     console.print(table)
+    console.print(_causes_table(corpus))
+    if episodes:
+        console.print(_episodes_table(corpus))
     for r in corpus.runs:
         if not r["scored"]:
             console.print(f"unscored: {r['recording']} / {r['tracker']}: {r['note']}",
