@@ -1,7 +1,8 @@
 """Run one scenario and write it as a recording (through replay.writers, never by hand).
 
-Time: header stamps are simulated time, starting at 0; log time is the header stamp plus the
-scenario's ``log_delay_ms``. Nothing reads the wall clock, and every random draw comes from one
+Time: header stamps are simulated time from the scenario's ``start_utc`` (a fixed date by
+default, so recordings do not read 1970); log time is the header stamp plus the scenario's
+``log_delay_ms``. Nothing reads the wall clock, and every random draw comes from one
 numpy Generator seeded by the scenario, so the same scenario and seed give identical payloads.
 
 Topics (DESIGN 3 and 12): ``/scan_raw``, ``/usb_cam/image_raw/compressed`` (or raw ``image_raw``),
@@ -239,6 +240,7 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
     path = output_path(sc, out_dir)
     rng = np.random.default_rng(sc.seed)
     delay_ns = round(sc.log_delay_ms * 1e6)
+    start_ns = sc.start_ns
     scans = images = 0
     with Simulation(sc, duration_s=duration_s) as sim, RecordingWriter(
             path, BagFormat(sc.format.value)) as w:
@@ -254,13 +256,14 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
             w.add_topic(cam.image_topic, "sensor_msgs/msg/CompressedImage" if jpeg
                         else "sensor_msgs/msg/Image")
             w.add_topic(cam.info_topic, "sensor_msgs/msg/CameraInfo")
-        w.write(TF_STATIC, delay_ns, m.tf([
-            (0, parent, child, tf.translation.tolist(), quat_from_matrix(tf.rotation))
+        w.write(TF_STATIC, start_ns + delay_ns, m.tf([
+            (start_ns, parent, child, tf.translation.tolist(), quat_from_matrix(tf.rotation))
             for parent, child, tf in static_transforms(rig)]))
         lz = sim.laser
         loop = sim.closed_loop()
-        for stamp, kind in events(sc, sim.duration_s):
-            t = stamp / NS
+        for rel, kind in events(sc, sim.duration_s):
+            t = rel / NS
+            stamp = start_ns + rel
             log = stamp + delay_ns
             if kind == ODOM:
                 x, y, yaw = sim.plan.robot.pose(t)
@@ -283,8 +286,8 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                 scans += 1
                 if loop is not None:
                     valid = np.where(np.isfinite(ranges), ranges, np.nan)
-                    loop.see_scan(stamp, Scan(
-                        stamp, rig.laser_frame, lz.angle_min, lz.angle_increment,
+                    loop.see_scan(rel, Scan(
+                        rel, rig.laser_frame, lz.angle_min, lz.angle_increment,
                         sc.laser.range_min_m, sc.laser.range_max_m, valid),
                         Pose2D(*sim.plan.robot.pose(t)))
                 if progress is not None:
@@ -304,6 +307,6 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                     stamp, rig.camera_frame, width=rig.camera.width, height=rig.camera.height,
                     K=rig.camera.K.reshape(9).tolist(), D=rig.camera.D.tolist()))
                 if loop is not None:
-                    loop.see_image(stamp, rig.camera_frame, data, encoding, bgr)
+                    loop.see_image(rel, rig.camera_frame, data, encoding, bgr)
                 images += 1
     return SimResult(path, sc.name, sim.duration_s, scans, images)

@@ -221,6 +221,24 @@ class Scenario:
     laser: Laser = field(default_factory=Laser)
     camera: Camera = field(default_factory=Camera)
     odom: Odometry = field(default_factory=Odometry)
+    #: UTC date and time of the first message (ISO 8601): header stamps start there, not at 1970.
+    start_utc: str = "2024-05-14T10:00:00Z"
+
+    @property
+    def start_ns(self) -> int:
+        """``start_utc`` as nanoseconds since the Unix epoch."""
+        return start_utc_ns(self.start_utc)
+
+
+def start_utc_ns(text: str) -> int:
+    """An ISO 8601 date-time (``Z`` or an offset; naive means UTC) as Unix nanoseconds."""
+    import datetime as dt
+
+    when = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=dt.UTC)
+    delta = when - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+    return (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1_000
 
 
 #: The Fig. 1e route (38 m): along the corridor, left through the lab door, round the lab.
@@ -350,6 +368,12 @@ def _check_person(p: Person, origin: str | Path, key: str, *, need_route: bool) 
 
 def _check(sc: Scenario, origin: str | Path) -> None:
     _positive(origin, "duration_s", sc.duration_s)
+    try:
+        start_ns = start_utc_ns(sc.start_utc)
+    except (ValueError, TypeError) as err:
+        raise _err(origin, "start_utc", f"not an ISO 8601 date-time: {sc.start_utc!r}") from err
+    if start_ns < 0:
+        raise _err(origin, "start_utc", f"must be after 1970, got {sc.start_utc!r}")
     _positive(origin, "log_delay_ms", sc.log_delay_ms, allow_zero=True)
     if not sc.name or any(c in sc.name for c in "/\\"):
         raise _err(origin, "name", "must be a non-empty file name")
