@@ -64,6 +64,8 @@ class Episode:
     detail: str = ""
     #: Raw episodes merged into this one (1 = no flicker).
     merged: int = 1
+    #: The class of the next scored frame ("correct" is a re-acquisition), "" at the end.
+    then: str = ""
 
     @property
     def duration_s(self) -> float:
@@ -216,8 +218,9 @@ def episodes(df: pd.DataFrame, *, merge_gap_s: float = 0.5, theta: float | None 
             count = sum(1 for c in cls[a:b + 1] if c == kind)
             # The episode lasts until the next frame: a one-frame episode lasts one period.
             end = int(stamps[b + 1]) if b + 1 < len(stamps) else int(stamps[b])
+            then = next((c for c in cls[b + 1:] if c != "unscored"), "")
             out.append(Episode(kind, int(frames[a]), int(frames[b]), int(stamps[a]), end,
-                               count, cause, detail, n))
+                               count, cause, detail, n, then))
     return sorted(out, key=lambda e: (e.start_ns, e.kind))
 
 

@@ -1,8 +1,16 @@
 """The default Rerun blueprint, built in one place (DESIGN 9).
 
 The layout follows the paper's Fig. 2b: LRF_img beside the camera image, rho below them, and the
-event log at the side. Features, error, the odom top view and the crops are tabs beside those.
+event log at the side. Features, error and the decision panel are tabs beside rho; the top-down
+world view, the 3D world, the crops and the legend are tabs under the events.
 Entity paths come from ``replay.rerun_log``; this module only arranges views over them.
+
+The top-down view looks straight down on the odom plane (+x right, +y up) from ``TOP_HEIGHT_M``
+and follows the robot (its eye tracks ``world/robot``), so the robot, the people, the scan and the
+estimates keep a readable size. It is a 3D view with a fixed top-down eye rather than a 2D view
+because every ``world/`` entity is 3D (trackers may add ``world/<t>/gate`` and
+``world/<t>/tracks`` in any spatial archetype); the free 3D view stays available as a tab.
+The default timeline is ``time``: seconds since the first scan.
 """
 
 from __future__ import annotations
@@ -11,6 +19,11 @@ from collections.abc import Sequence
 
 import rerun as rr
 import rerun.blueprint as rrb
+
+#: Height of the top-down eye above the odom plane: about 8 m x 6 m of floor in view.
+TOP_HEIGHT_M = 7.0
+#: The timelines whose paths are shown as trails, the default first.
+TIMELINES = ("time", "ros_time", "frame")
 
 
 def _always(timeline: str) -> rr.VisibleTimeRange:
@@ -45,7 +58,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         contents=[
             f"+ $origin/{t}/{leaf}"
             for t in ts
-            for leaf in ("rho", "theta", "sigma_tau", "false_positive")
+            for leaf in ("rho", "truth_rho", "theta", "sigma_tau", "false_positive")
         ],
         plot_legend=rrb.PlotLegend(corner="LeftTop"),
     )
@@ -59,13 +72,17 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         origin="metrics",
         contents=[f"+ $origin/{t}/error_m" for t in ts],
     )
-    paths = ["world/path/robot", "world/path/truth", *[f"world/path/{t}" for t in ts]]
-    world = rrb.Spatial3DView(
-        name="world (odom)",
-        origin="world",
-        overrides={
-            p: rrb.VisibleTimeRanges([_always("ros_time"), _always("frame")]) for p in paths
-        },
+    paths = ["world/path/robot", "world/path/truth", "world/path/others",
+             *[f"world/path/{t}" for t in ts]]
+    trails = {p: rrb.VisibleTimeRanges([_always(tl) for tl in TIMELINES]) for p in paths}
+    world = rrb.Spatial3DView(name="world 3D", origin="world", overrides=dict(trails))
+    top = top_down_view(ts, overrides=trails)
+    decision = rrb.Grid(
+        *[rrb.TextDocumentView(name=f"{t} decision", origin=f"decision/{t}/table") for t in ts],
+        *[rrb.BarChartView(name=f"{t} truth - chosen, n0..n7",
+                           origin=f"decision/{t}/truth_minus_chosen") for t in ts],
+        grid_columns=max(1, len(ts)),
+        name="decision",
     )
     crops = rrb.Grid(
         *[
@@ -87,18 +104,37 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Horizontal(lrf, camera, column_shares=[1.0, 1.2]),
-                rrb.Tabs(rho, features, error, active_tab=0),
+                rrb.Tabs(rho, decision, features, error, active_tab=0),
                 row_shares=[3.0, 2.0],
             ),
             rrb.Vertical(
                 events,
-                rrb.Tabs(world, crops, legend, active_tab=0),
+                rrb.Tabs(top, world, crops, legend, active_tab=0),
                 row_shares=[1.0, 1.0],
             ),
             column_shares=[3.0, 1.3],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline="ros_time",
+        rrb.TimePanel(state="collapsed", timeline=TIMELINES[0],
                       play_state="following" if live else "paused"),
+    )
+
+
+def top_down_view(trackers: Sequence[str], *,
+                  overrides: dict[str, rrb.VisibleTimeRanges] | None = None) -> rrb.Spatial3DView:
+    """The odom plane from straight above, following the robot (see the module docstring)."""
+    contents = ["+ world/**", "- world/robot/camera", "- world/robot/camera/**",
+                *[f"+ world/{t}/{leaf}/**" for t in trackers for leaf in ("gate", "tracks")]]
+    return rrb.Spatial3DView(
+        name="top-down (odom)",
+        origin="world",
+        contents=contents,
+        overrides=dict(overrides or {}),
+        eye_controls=rrb.EyeControls3D(
+            position=(0.0, -0.01, TOP_HEIGHT_M),
+            look_target=(0.0, 0.0, 0.0),
+            eye_up=(0.0, 1.0, 0.0),
+            tracking_entity="world/robot",
+        ),
     )

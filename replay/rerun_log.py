@@ -2,7 +2,8 @@
 
 Trackers never call Rerun; the runner hands this sink frames and ScoredSteps. Everything goes
 through one explicit ``rr.RecordingStream`` (application id ``replay``), never the global stream.
-Timelines: ``ros_time`` (timestamp, the frame stamp) and ``frame`` (sequence, the frame index).
+Timelines: ``time`` (duration, seconds since the first scan; the blueprint's default), ``ros_time``
+(timestamp, the frame stamp) and ``frame`` (sequence, the frame index).
 
 Choices worth knowing:
 - LRF_img is logged raw (L8, 0/255). The .rrd's LZ4 compression shrinks the mostly empty image to
@@ -15,6 +16,12 @@ Choices worth knowing:
   nothing grows per frame.
 - LRF_img uses the first tracker's LRF geometry; trackers with another geometry still log their
   candidates in their own pixels.
+- Events are episodes, not frames: the false-positive and lost episodes of the run's summary
+  (replay.attribution: flickers merged, each with its cause) are logged when the run closes, at
+  their own times: error for a false positive, warn for a loss, info for the re-acquisition.
+  Per frame only the tracker's init and camera re-init events are logged.
+- ``decision/<t>`` is the frame's decision: the rho terms of the chosen point beside those at
+  the truth and at the two runners-up (a table), and truth - chosen per term (bars n0..n7).
 """
 
 from __future__ import annotations
@@ -44,7 +51,7 @@ import rerun as rr
 from replay.config import LrfImageConfig, to_dict
 from replay.errors import OutputError
 from replay.sinks import FrameClass, RunMeta, ScoredStep
-from replay.trackers.base import Box, Event, State, TrackStep
+from replay.trackers.base import Box, Event, TrackStep
 from replay.types import Frame
 
 if TYPE_CHECKING:
@@ -55,6 +62,10 @@ log = logging.getLogger("replay.rerun_log")
 APPLICATION_ID = "replay"
 TIMELINE_TIME = "ros_time"
 TIMELINE_FRAME = "frame"
+#: Seconds since the run's first scan: the default timeline (DESIGN 15).
+TIMELINE_SECONDS = "time"
+#: The camera wedge drawn in the world views: its rays' length in metres.
+WEDGE_M = 3.0
 
 RED = (230, 40, 40)
 BLUE = (40, 90, 240)
@@ -75,11 +86,13 @@ TRACKER_PATHS = (
     "camera/{t}/c_p", "camera/{t}/c_tau",
     "metrics/{t}/rho", "metrics/{t}/theta", "metrics/{t}/sigma_tau", "metrics/{t}/features",
     "metrics/{t}/error_m", "world/{t}/estimate", "world/path/{t}", "events/{t}",
+    "metrics/{t}/truth_rho", "lrf/{t}/truth_rho", "decision/{t}/table",
 )
 #: Paths left out at LogLevel.LIGHT.
 FULL_ONLY = ("lrf/{t}/patch", "camera/{t}/c_p", "camera/{t}/c_tau", "world/robot/laser/scan")
 WORLD_PATHS = ("world/robot", "world/path/robot", "world/truth/target", "world/truth/others",
-               "world/path/truth", "world/robot/laser/scan")
+               "world/path/truth", "world/robot/laser/scan", "world/path/others",
+               "world/robot/camera_wedge")
 
 
 class LogLevel(enum.StrEnum):
@@ -91,7 +104,11 @@ class LogLevel(enum.StrEnum):
 
 
 def entity_paths(trackers: Sequence[str], level: LogLevel = LogLevel.FULL) -> list[str]:
-    """Every entity path a run logs at ``level``; ``camera/<t>/sample`` comes only with an init."""
+    """Every entity path a run logs at ``level``.
+
+    ``camera/<t>/sample`` comes only with an init, ``decision/<t>/truth_minus_chosen`` only with
+    rho at both the truth and the chosen point.
+    """
     out = list(SHARED_PATHS) + list(WORLD_PATHS)
     for t in trackers:
         out += [p.format(t=t) for p in TRACKER_PATHS]
@@ -216,6 +233,8 @@ class _Series:
 
     def __init__(self) -> None:
         self.rows: dict[str, tuple[list[int], list[int], list[Any]]] = {}
+        #: The first scan's stamp: the ``time`` timeline's zero.
+        self.t0_ns = 0
 
     def add(self, path: str, frame: int, stamp_ns: int, value: Any) -> None:
         frames, stamps, values = self.rows.setdefault(path, ([], [], []))
@@ -230,8 +249,61 @@ class _Series:
                     rr.TimeColumn(TIMELINE_FRAME, sequence=np.asarray(frames, dtype=np.int64)),
                     rr.TimeColumn(TIMELINE_TIME,
                                   timestamp=np.asarray(stamps, dtype="datetime64[ns]")),
+                    rr.TimeColumn(TIMELINE_SECONDS, duration=np.asarray(
+                        np.asarray(stamps, dtype=np.int64) - self.t0_ns, dtype="timedelta64[ns]")),
                 ], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
         self.rows.clear()
+
+
+def camera_wedge(rig: Any, length_m: float = WEDGE_M) -> npt.NDArray[np.float64]:
+    """The camera's horizontal field of view on the ground, in base_footprint: apex, left, right.
+
+    A polyline left ray tip -> camera -> right ray tip, at z = 0, so a top view shows the wedge.
+    """
+    cam = rig.camera
+    half = math.atan2(cam.width / 2.0, float(cam.K[0, 0]))
+    tf = rig.camera_in_base
+    origin = np.asarray(tf.translation, dtype=np.float64)
+    # The optical frame's z axis is the viewing direction; its heading in base_footprint.
+    fwd = np.asarray(tf.rotation, dtype=np.float64)[:, 2]
+    yaw = math.atan2(fwd[1], fwd[0])
+    pts = [(origin[0] + length_m * math.cos(yaw + a), origin[1] + length_m * math.sin(yaw + a))
+           for a in (half, -half)]
+    return np.array([[*pts[0], 0.0], [origin[0], origin[1], 0.0], [*pts[1], 0.0]])
+
+
+TERM_LABELS = ("n0", "n1", "n2", "n3", "n4", "n5", "n6", "n7")
+
+
+def decision_markdown(t: str, scored: ScoredStep) -> str:
+    """The decision table of one frame: weighted terms per point, the deciding term in bold."""
+    step = scored.step
+    cols: list[tuple[str, Any]] = [("chosen", step.chosen_terms), ("truth", step.truth_terms)]
+    cols += [(f"runner-up {i + 1}", r) for i, r in enumerate(step.runner_up_terms)]
+    diff = None
+    if step.chosen_terms is not None and step.truth_terms is not None:
+        diff = np.subtract(step.truth_terms.terms, step.chosen_terms.terms)
+    decisive = int(np.argmax(np.abs(np.nan_to_num(diff)))) if diff is not None else -1
+
+    def cell(v: float) -> str:
+        return f"{v:.1f}" if math.isfinite(v) else "-"
+
+    head = "| term | " + " | ".join(n for n, _ in cols) + (" | truth - chosen |" if diff
+                                                          is not None else " |")
+    sep = "|---|" + "---|" * (len(cols) + (diff is not None))
+    rows = []
+    for k, label in enumerate(TERM_LABELS):
+        name = f"**{label}**" if k == decisive else label
+        vals = [cell(r.terms[k]) if r is not None else "-" for _, r in cols]
+        extra = f" | {diff[k]:+.1f}" if diff is not None else ""
+        rows.append(f"| {name} | " + " | ".join(vals) + extra + " |")
+    total = [cell(r.rho) if r is not None else "-" for _, r in cols]
+    extra = f" | {float(np.nansum(diff)):+.1f}" if diff is not None else ""
+    rows.append("| **rho** | " + " | ".join(total) + extra + " |")
+    verdict = (f"decided by **{TERM_LABELS[decisive]}** ({diff[decisive]:+.1f})"
+               if diff is not None and decisive >= 0 else "no truth at this frame")
+    return "\n".join([f"### {t}: {scored.frame_class}, {step.state}; {verdict}", "", head, sep,
+                      *rows, ""])
 
 
 # --------------------------------------------------------------------------- the sink
@@ -272,13 +344,14 @@ class RerunSink:
         self._lrf_cfgs: dict[str, LrfImageConfig] = {}
         self._thresholds: dict[str, tuple[float, float] | None] = {}
         self._classes: dict[str, RhoClasses] = {}
-        self._prev_class: dict[str, str] = {}
         self._pending_notes = 0
         self._series = _Series()
         self._frames_logged = 0
         #: Entities whose last log was an empty batch: another empty one would change nothing.
         self._empty: set[str] = set()
         self._meta: RunMeta | None = None
+        self._t0_ns: int | None = None
+        self._truth_px_now = np.zeros((0, 2))
 
     # ------------------------------------------------------------------ Sink protocol
 
@@ -318,7 +391,6 @@ class RerunSink:
         rr.send_recording_name(meta.recording_name, recording=rec)
         self._log_properties(meta)
         self._log_static(meta)
-        self._log_annotations()
         rec.log("events/run", rr.TextLog(
             f"replay {meta.replay_version}: {meta.recording_name} ({meta.recording_format}) with "
             f"{', '.join(self._trackers)}; Rerun level {self.level}", level="INFO"))
@@ -330,8 +402,10 @@ class RerunSink:
         rec = self.rec
         if rec is None:
             return
-        rec.set_time(TIMELINE_FRAME, sequence=frame.index)
-        rec.set_time(TIMELINE_TIME, timestamp=np.datetime64(frame.stamp_ns, "ns"))
+        if self._t0_ns is None:
+            self._t0_ns = self._series.t0_ns = frame.stamp_ns
+            self._log_annotations()  # they need the time timeline's zero
+        self._set_time(rec, frame.stamp_ns, frame.index)
         lrf_img = self._log_lrf_image(rec, frame)
         self._log_camera_image(rec, frame)
         self._log_world(rec, frame)
@@ -351,6 +425,7 @@ class RerunSink:
         if rec is None:
             return
         if summary is not None:
+            self._log_episodes(rec, summary)
             rec.reset_time()
             rec.log("events/run", rr.TextLog(self._summary_text(summary), level="INFO"))
         self._series.flush(rec)
@@ -491,6 +566,8 @@ class RerunSink:
         for name, tf in (("laser", rig.laser_in_base), ("camera", rig.camera_in_base)):
             rec.log(f"world/robot/{name}", rr.Transform3D(translation=tf.translation,
                                                           mat3x3=tf.rotation), static=True)
+        rec.log("world/robot/camera_wedge", rr.LineStrips3D(
+            [camera_wedge(rig)], colors=(90, 140, 255), radii=0.01), static=True)
         rec.log("world/robot/camera", rr.Pinhole(image_from_camera=rig.camera.K,
                                                  resolution=[rig.camera.width, rig.camera.height],
                                                  camera_xyz=rr.ViewCoordinates.RDF,
@@ -507,6 +584,8 @@ class RerunSink:
             rec.log(f"metrics/{t}/false_positive", rr.SeriesPoints(
                 colors=RED, names=f"{t} false positive", markers="cross", marker_sizes=4.0),
                 static=True)
+            rec.log(f"metrics/{t}/truth_rho", rr.SeriesLines(
+                colors=TRUTH_GREEN, names=f"{t} rho at truth", widths=1.5), static=True)
             rec.log(f"metrics/{t}/theta", rr.SeriesLines(colors=(200, 60, 60), names=f"{t} theta",
                                                          widths=1.0), static=True)
             rec.log(f"metrics/{t}/sigma_tau", rr.SeriesLines(
@@ -531,13 +610,43 @@ class RerunSink:
         assert rec is not None
         for a in self.annotations:
             rec.reset_time()
-            rec.set_time(TIMELINE_TIME, timestamp=np.datetime64(a.t_ns, "ns"))
+            self._set_time(rec, a.t_ns)
             end = "" if a.t_end_ns is None else f" until +{(a.t_end_ns - a.t_ns) / 1e9:.2f} s"
             text = f"annotation {a.kind}{end}: {a.note} [{a.source}, {a.id}]"
             level = "WARN" if str(a.kind) in ("false_positive", "lost") else "INFO"
             for t in self._annotation_trackers(a):
                 rec.log(f"events/{t}", rr.TextLog(text, level=level))
         rec.reset_time()
+
+    def _set_time(self, rec: rr.RecordingStream, stamp_ns: int, frame: int | None = None) -> None:
+        """Put the stream at ``stamp_ns`` on ``ros_time`` and ``time`` (and ``frame``)."""
+        if frame is not None:
+            rec.set_time(TIMELINE_FRAME, sequence=frame)
+        rec.set_time(TIMELINE_TIME, timestamp=np.datetime64(stamp_ns, "ns"))
+        rec.set_time(TIMELINE_SECONDS,
+                     duration=np.timedelta64(stamp_ns - (self._t0_ns or 0), "ns"))
+
+    def _log_episodes(self, rec: rr.RecordingStream, summary: Mapping[str, Any]) -> None:
+        """Each tracker's episodes (summary ``trackers.<t>.episodes``) as events at their times."""
+        from replay.attribution import Episode
+
+        for t in self._trackers:
+            entry = (summary.get("trackers") or {}).get(t)
+            if not isinstance(entry, Mapping):
+                continue
+            for e in entry.get("episodes") or ():
+                ep = Episode(**{k: v for k, v in e.items() if k != "duration_s"})
+                rec.reset_time()
+                self._set_time(rec, ep.start_ns, ep.start_frame)
+                level = "ERROR" if ep.kind == "false_positive" else "WARN"
+                rec.log(f"events/{t}", rr.TextLog(ep.text(t), level=level))
+                if ep.then == FrameClass.CORRECT:
+                    rec.reset_time()
+                    self._set_time(rec, ep.end_ns, ep.end_frame + 1)
+                    what = "a false positive" if ep.kind == "false_positive" else "a loss"
+                    rec.log(f"events/{t}", rr.TextLog(
+                        f"{t} reacquired the target after {what} of {ep.duration_s:.1f} s",
+                        level="INFO"))
 
     def _annotation_trackers(self, a: AnnotationEvent) -> list[str]:
         return [a.tracker] if a.tracker in self._trackers else list(self._trackers)
@@ -564,6 +673,7 @@ class RerunSink:
                                                            labels="target")),
             ("world/path/truth", rr.Points3D.from_fields(colors=TRUTH_GREEN, radii=0.02)),
             ("world/truth/others", rr.Points3D.from_fields(colors=OTHERS_GREY, radii=0.12)),
+            ("world/path/others", rr.Points3D.from_fields(colors=OTHERS_GREY, radii=0.02)),
         ]
         for i, t in enumerate(self._trackers):
             colour = TRACKER_COLOURS[i % len(TRACKER_COLOURS)]
@@ -578,6 +688,7 @@ class RerunSink:
                 (f"world/{t}/estimate", rr.Points3D.from_fields(colors=colour, radii=0.1,
                                                                 labels=t)),
                 (f"world/path/{t}", rr.Points3D.from_fields(colors=colour, radii=0.025)),
+                (f"lrf/{t}/truth_rho", rr.Points2D.from_fields(radii=7.0, show_labels=False)),
             ]
         if self.level is LogLevel.FULL:
             styles.append(("world/robot/laser/scan",
@@ -591,6 +702,7 @@ class RerunSink:
         img = lrf_image(frame.scan, self._lrf_cfg)
         rec.log("lrf/image", rr.Image(img * np.uint8(255), color_model="L"))
         truth_px = self._truth_px(frame)
+        self._truth_px_now = truth_px
         self._put(rec, "lrf/truth", rr.Points2D(truth_px), empty=not len(truth_px))
         return img
 
@@ -650,12 +762,15 @@ class RerunSink:
                 rec.log("world/path/truth", rr.Points3D(_xyz(target)))
             self._put(rec, "world/truth/others", rr.Points3D(_xyz(truth.others_xy_m)),
                       empty=not len(truth.others_xy_m))
+            if len(truth.others_xy_m):
+                rec.log("world/path/others", rr.Points3D(_xyz(truth.others_xy_m)))
 
     def _log_step(self, rec: rr.RecordingStream, t: str, frame: Frame, scored: ScoredStep,
                   lrf_img: npt.NDArray[np.uint8],
                   crop_src: tuple[npt.NDArray[np.uint8] | None, int]) -> None:
         step = scored.step
         self._log_lrf_step(rec, t, step, lrf_img)
+        self._log_truth_rho(rec, t, step)
         self._log_camera_step(rec, t, step, crop_src)
         self._log_metrics(t, frame, scored)
         if scored.odom_xy_m is not None:
@@ -665,6 +780,7 @@ class RerunSink:
         else:
             self._put(rec, f"world/{t}/estimate", rr.Points3D(np.zeros((0, 3))), empty=True)
         self._log_events(rec, t, scored)
+        self._log_decision(rec, t, scored)
 
     def _log_lrf_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
                       lrf_img: npt.NDArray[np.uint8]) -> None:
@@ -698,6 +814,31 @@ class RerunSink:
                 patch = lrf_patch(lrf_img, step.target_px, cfg.d) * np.uint8(255)
                 self._put(rec, f"lrf/{t}/patch", rr.Image(patch, color_model="L"))
 
+    def _log_truth_rho(self, rec: rr.RecordingStream, t: str, step: TrackStep) -> None:
+        """A ring at the truth on LRF_img, coloured by rho there and labelled with it."""
+        terms, px = step.truth_terms, self._truth_px_now
+        if terms is None or not len(px) or not math.isfinite(terms.rho):
+            self._put(rec, f"lrf/{t}/truth_rho", rr.Points2D(np.zeros((0, 2))), empty=True)
+            return
+        classes = self._classes.get(t)
+        ids = (classes.class_ids(np.array([terms.rho])) if classes is not None
+               else np.zeros(1, dtype=np.uint16))
+        self._put(rec, f"lrf/{t}/truth_rho", rr.Points2D(
+            px, class_ids=ids, labels=[f"{t} rho at truth {terms.rho:.1f}"]))
+
+    def _log_decision(self, rec: rr.RecordingStream, t: str, scored: ScoredStep) -> None:
+        """The frame's decision: chosen vs truth vs runners-up, term by term."""
+        step = scored.step
+        if step.chosen_terms is None:
+            self._put(rec, f"decision/{t}/table", rr.TextDocument(
+                f"{t}: no rho at this frame ({step.state})"), empty=True)
+            return
+        rec.log(f"decision/{t}/table", rr.TextDocument(
+            decision_markdown(t, scored), media_type=rr.MediaType.MARKDOWN))
+        if step.truth_terms is not None:
+            diff = np.subtract(step.truth_terms.terms, step.chosen_terms.terms)
+            rec.log(f"decision/{t}/truth_minus_chosen", rr.BarChart(np.nan_to_num(diff)))
+
     def _log_camera_step(self, rec: rr.RecordingStream, t: str, step: TrackStep,
                          crop_src: tuple[npt.NDArray[np.uint8] | None, int]) -> None:
         for name, box in (("c_p", step.c_p), ("c_tau", step.c_tau)):
@@ -721,6 +862,8 @@ class RerunSink:
     def _log_metrics(self, t: str, frame: Frame, scored: ScoredStep) -> None:
         step, add = scored.step, self._series.add
         i, stamp = frame.index, frame.stamp_ns
+        if step.truth_terms is not None and math.isfinite(step.truth_terms.rho):
+            add(f"metrics/{t}/truth_rho", i, stamp, step.truth_terms.rho)
         if math.isfinite(step.min_rho):
             add(f"metrics/{t}/rho", i, stamp, step.min_rho)
             if scored.frame_class == FrameClass.FALSE_POSITIVE:
@@ -735,26 +878,15 @@ class RerunSink:
             add(f"metrics/{t}/error_m", i, stamp, scored.error_m)
 
     def _log_events(self, rec: rr.RecordingStream, t: str, scored: ScoredStep) -> None:
+        """The tracker's init and re-init events; losses and false positives come as episodes."""
         step = scored.step
         where = ("" if step.target_xy_m is None
                  else f" at ({step.target_xy_m[0]:.2f}, {step.target_xy_m[1]:.2f}) m")
         rho = f", min_rho={step.min_rho:.1f}" if math.isfinite(step.min_rho) else ""
         for ev in step.events:
-            level = "DEBUG" if ev == "reinit" else ("WARN" if ev == "lost" else "INFO")
-            rec.log(f"events/{t}", rr.TextLog(f"{t} {ev}{where}{rho}", level=level))
-        prev = self._prev_class.get(t)
-        now = scored.frame_class
-        if now != prev:
-            if now == FrameClass.FALSE_POSITIVE:
-                rec.log(f"events/{t}", rr.TextLog(
-                    f"{t} false positive{where}: {scored.error_m:.2f} m from the target{rho}"
-                    f" (state {step.state})", level="ERROR"))
-            elif prev == FrameClass.FALSE_POSITIVE:
-                rec.log(f"events/{t}", rr.TextLog(f"{t} false positive ends ({now})", level="INFO"))
-            elif (now == FrameClass.LOST and step.state is not State.INIT
-                  and Event.LOST not in step.events):
-                rec.log(f"events/{t}", rr.TextLog(f"{t} has no estimate (lost)", level="WARN"))
-        self._prev_class[t] = now
+            if ev in (Event.INIT, Event.REINIT):
+                level = "DEBUG" if ev == Event.REINIT else "INFO"
+                rec.log(f"events/{t}", rr.TextLog(f"{t} {ev}{where}{rho}", level=level))
 
     def _log_annotation_markers(self, rec: rr.RecordingStream, frame: Frame,
                                 steps: Mapping[str, ScoredStep]) -> None:

@@ -13,6 +13,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from replay.annotations import AnnotationEvent, Kind
+from replay.attribution import Episode
 from replay.config import ReplayConfig, to_dict
 from replay.rerun_log import LogLevel, RerunSink, RhoClasses, entity_paths
 from replay.rig import load_profile
@@ -103,8 +104,14 @@ def _write(path: Path, level: LogLevel) -> Path:
     sink.open(_meta())
     for frame, steps in _frames():
         sink.frame(frame, steps)
-    sink.close({"trackers": {"alg1": {"paper": {"ended_by": "end", "l_m": 1.0, "fp": 0}}}})
+    sink.close({"trackers": {"alg1": {"paper": {"ended_by": "end", "l_m": 1.0, "fp": 0},
+                                      "episodes": [FP_EPISODE.to_dict()]}}})
     return path
+
+
+#: alg1's false positive at frame 4 (see _classes), as the summary carries it.
+FP_EPISODE = Episode("false_positive", 4, 4, T0_NS + 4 * DT_NS, T0_NS + 5 * DT_NS, 1, "scoring",
+                     "n0 +9.1, camera +0.4", then="correct")
 
 
 class Rrd:
@@ -212,8 +219,9 @@ def test_events_hold_init_fp_and_annotation(rrd: Rrd) -> None:
     texts = [t[0] for t in rrd.values("/events/alg1", ":text") if t]
     joined = "\n".join(texts)
     assert "alg1 init" in joined
-    assert "alg1 false positive at (1.20, 0.00) m" in joined
-    assert "false positive ends" in joined
+    assert ("alg1 false positive for 0.1 s (1 frames): cause scoring (n0 +9.1, camera +0.4)"
+            in joined)
+    assert "alg1 reacquired the target after a false positive of 0.1 s" in joined
     assert "annotation false_positive: jumped onto the table leg" in joined
 
 
