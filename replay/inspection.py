@@ -133,7 +133,7 @@ def inspect_step(tracker: Any, frame: Frame, step: TrackStep, rig: Rig,
     ups = runner_up_points(step, chosen_point(step, lrf), lrf)
     parts: list[FloatArray] = []
     if truth is not None:
-        parts.append(near_points(truth))
+        parts.append(near_points(truth, TRUTH_RADIUS_M, TRUTH_POINTS))
     if chosen is not None:
         parts.append(np.asarray([chosen], dtype=np.float64))
     parts.append(ups)
@@ -141,7 +141,7 @@ def inspect_step(tracker: Any, frame: Frame, step: TrackStep, rig: Rig,
     if len(pts) == 0:
         return step
     terms = _probe_points(tracker, frame, pts)
-    n_truth = 0 if truth is None else TRUTH_POINTS + 1
+    n_truth = len(parts[0]) if truth is not None else 0
     changes: dict[str, Any] = {}
     if truth is not None:
         changes["truth_terms"] = _best(terms[:n_truth])

@@ -1,0 +1,176 @@
+"""Remake the viewer screenshots in docs/ from a Rerun recording (.rrd) of a replay.
+
+    python docs/screenshots.py RUN.rrd --at 23.1 --out docs/viewer.png
+    python docs/screenshots.py RUN.rrd --at 23.1 --view top --out docs/topdown.png
+
+How it works: ``rerun --serve-web`` serves the .rrd and the web viewer, bound to 127.0.0.1 only;
+headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install replay[docs]``)
+opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
+is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since the first scan)
+and served with a blueprint that follows the newest data, so the cursor stops on the last frame
+before the cut. ``--view top`` uses a blueprint whose only view is the top-down world view, for
+the second picture. Nothing leaves the machine: Chromium runs with the
+network-free flags below and only talks to 127.0.0.1.
+
+The default .rrd comes from ``replay run recordings/03_hard_table_crossing -t alg1 -t mil``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+from collections.abc import Iterator
+from pathlib import Path
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run",
+                  "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+HOST = "127.0.0.1"
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((HOST, 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_port(port: int, proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise SystemExit(f"rerun --serve-web exited with code {proc.returncode}")
+        with contextlib.suppress(OSError), socket.create_connection((HOST, port), 0.2):
+            return
+        time.sleep(0.2)
+    raise SystemExit(f"rerun --serve-web did not listen on {HOST}:{port}")
+
+
+@contextlib.contextmanager
+def serve(rrds: list[Path]) -> Iterator[tuple[str, str]]:
+    """``rerun --serve-web`` on ``rrds`` (bound to 127.0.0.1): yields the web and gRPC URLs."""
+    grpc, web = _free_port(), _free_port()
+    cmd = [sys.executable, "-m", "rerun", "--serve-web", "--bind", HOST, "--port", str(grpc),
+           "--web-viewer-port", str(web), *map(str, rrds)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        _wait_port(grpc, proc)
+        _wait_port(web, proc)
+        yield f"http://{HOST}:{web}/", f"rerun+http://{HOST}:{grpc}/proxy"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+def _capture(page: object) -> bytes:
+    """A PNG of the page through the DevTools protocol (playwright's own screenshot waits for
+    web fonts the offline viewer never gets)."""
+    import base64
+
+    cdp = page.context.new_cdp_session(page)  # type: ignore[attr-defined]
+    try:
+        return base64.b64decode(cdp.send("Page.captureScreenshot", {"format": "png"})["data"])
+    finally:
+        cdp.detach()
+
+
+def _settle(page: object, *, min_wait_s: float, max_wait_s: float) -> bytes:
+    """Capture every 5 s until two captures are identical: the viewer has loaded and drawn."""
+    t0 = time.monotonic()
+    last = b""
+    while True:
+        time.sleep(5.0)
+        png = _capture(page)
+        waited = time.monotonic() - t0
+        if (png == last and waited >= min_wait_s) or waited >= max_wait_s:
+            return png
+        last = png
+
+
+#: Where the current-time field of the (collapsed) time panel sits, as fractions of the page:
+#: bottom right. Clicking it turns it into a text field.
+TIME_FIELD = (0.94, 0.985)
+#: The maximise button of the view in the lower right pane (the top-down view's tab pane).
+MAXIMISE_TOP = (0.989, 0.52)
+
+
+def shoot(rrd: Path, at_s: float, out: Path, *, view: str = "default", width: int = 1600,
+          height: int = 900, min_wait_s: float = 20.0, max_wait_s: float = 300.0) -> Path:
+    """Save a PNG of the viewer showing ``rrd`` at ``at_s`` seconds on the ``time`` timeline."""
+    from playwright.sync_api import sync_playwright
+
+    with serve([rrd]) as (web, grpc), sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
+        try:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
+                      timeout=120_000)
+            loaded = _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)
+            if os.environ.get("SCREENSHOT_DEBUG"):
+                out.with_suffix(".loaded.png").write_bytes(loaded)
+            page.mouse.click(TIME_FIELD[0] * width, TIME_FIELD[1] * height)
+            page.keyboard.press("Control+A")
+            page.keyboard.type(f"{at_s:g}")
+            page.keyboard.press("Enter")
+            if view == "top":
+                page.mouse.move(0.8 * width, 0.7 * height)  # the buttons show on hover
+                page.mouse.click(MAXIMISE_TOP[0] * width, MAXIMISE_TOP[1] * height)
+            page.mouse.move(1, 1)
+            png = _settle(page, min_wait_s=10.0, max_wait_s=max_wait_s)
+        finally:
+            browser.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(png)
+    return _shrink(out)
+
+
+def _shrink(png: Path, max_bytes: int = 400_000) -> Path:
+    """Re-save as an 8-bit palette PNG when the screenshot is larger than ``max_bytes``."""
+    if png.stat().st_size <= max_bytes:
+        return png
+    from PIL import Image
+
+    with Image.open(png) as img:
+        small = img.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+        small.save(png, optimize=True)
+    return png
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rrd", type=Path, help="a replay's Rerun recording")
+    ap.add_argument("--at", type=float, required=True,
+                    help="time cursor, seconds since the first scan (the time timeline)")
+    ap.add_argument("--out", type=Path, required=True, help="PNG to write")
+    ap.add_argument("--view", choices=("default", "top"), default="default",
+                    help="the default layout, or the top-down world view alone")
+    ap.add_argument("--width", type=int, default=1600)
+    ap.add_argument("--height", type=int, default=900)
+    ap.add_argument("--max-wait-s", type=float, default=240.0,
+                    help="give up waiting for the viewer to settle after this long")
+    args = ap.parse_args(argv)
+    if not args.rrd.is_file():
+        print(f"{args.rrd}: no such .rrd file", file=sys.stderr)
+        return 2
+    out = shoot(args.rrd, args.at, args.out, view=args.view, width=args.width,
+                height=args.height, max_wait_s=args.max_wait_s)
+    print(f"{out}: {out.stat().st_size // 1024} KB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
