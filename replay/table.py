@@ -20,8 +20,8 @@ import pyarrow.parquet as pq
 
 from replay.atomic import atomic_path
 from replay.rig import Rig
-from replay.trackers.base import RhoTerms, TrackStep
 from replay.sinks import ScoredStep
+from replay.trackers.base import RhoTerms, TrackStep
 from replay.types import Frame
 
 NAN = math.nan

@@ -127,7 +127,8 @@ def test_losses_compare_with_theta() -> None:
 def test_trackers_without_rho_end_in_scoring() -> None:
     fp = _row(3, "false_positive", chosen=None, truth=None)
     (e,) = episodes(_table([*_good(3), fp, *_good(2, 4)]))
-    assert e.cause == "scoring" and "no rho" in e.detail
+    assert e.cause == "scoring"
+    assert "no rho" in e.detail
 
 
 def test_flicker_merges_into_one_episode() -> None:

@@ -82,7 +82,8 @@ def test_truth_terms_are_the_best_near_the_truth(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setattr(inspection, "TRUTH_RADIUS_M", 0.0)
     out = inspection.inspect_step(tracker, frames[-1], step, rig, COMMON)
     ev = tracker.evaluate(round_px(laser_to_px(np.array([xy]), COMMON.lrf)))
-    assert out.truth_terms is not None and out.truth_terms.rho == ev.rho[0]
+    assert out.truth_terms is not None
+    assert out.truth_terms.rho == ev.rho[0]
     # The default radius: the minimum over the truth and its sunflower, never worse.
     monkeypatch.undo()
     near = inspection.inspect_step(tracker, frames[-1], step, rig, COMMON)
@@ -90,10 +91,12 @@ def test_truth_terms_are_the_best_near_the_truth(monkeypatch: pytest.MonkeyPatch
     assert len(pts) == inspection.TRUTH_POINTS + 1
     assert np.all(np.hypot(*(pts - xy).T) <= inspection.TRUTH_RADIUS_M + 1e-12)
     ev_near = tracker.evaluate(round_px(laser_to_px(pts, COMMON.lrf)))
-    assert near.truth_terms is not None and near.truth_terms.rho == ev_near.rho.min()
+    assert near.truth_terms is not None
+    assert near.truth_terms.rho == ev_near.rho.min()
     assert near.truth_terms.rho <= out.truth_terms.rho
     # chosen_terms at the estimate equal min_rho, the tracker's own argmin.
-    assert near.chosen_terms is not None and near.chosen_terms.rho == pytest.approx(step.min_rho)
+    assert near.chosen_terms is not None
+    assert near.chosen_terms.rho == pytest.approx(step.min_rho)
 
 
 def test_runners_up_are_apart_from_the_chosen_point() -> None:
@@ -133,5 +136,6 @@ def test_table_holds_truth_and_chosen_terms(tmp_path: Path) -> None:
     assert np.allclose(sums, tracking["truth_rho"])
     later = tracking.iloc[1:]  # the init step's min_rho is rho(P, P) = 0
     assert np.allclose(later["chosen_rho"], later["min_rho"])
-    assert mil["truth_rho"].isna().all() and mil["chosen_rho"].isna().all()
+    assert mil["truth_rho"].isna().all()
+    assert mil["chosen_rho"].isna().all()
     assert (alg1["truth_returns"] >= 0).all()

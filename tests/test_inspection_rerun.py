@@ -101,7 +101,7 @@ def test_truth_rho_is_logged_beside_min_rho(flicker_rrd: Rrd) -> None:
 
 
 def test_decision_table_names_the_deciding_term() -> None:
-    frame, steps = _flickering()[0]
+    _frame, steps = _flickering()[0]
     text = decision_markdown("alg1", steps["alg1"])
     assert "decided by **n0** (+9.0)" in text
     assert "| **n0** | 9.0 | 18.0 | 10.0 | +9.0 |" in text
