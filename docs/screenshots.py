@@ -8,7 +8,7 @@ headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install re
 opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
 is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since the first scan)
 and served with a blueprint that follows the newest data, so the cursor stops on the last frame
-before the cut. ``--view top`` uses a blueprint whose only view is the top-down world view, for
+before the cut (see :func:`prepare`). The viewer is done when two captures 5 s apart match. ``--view top`` uses a blueprint whose only view is the top-down world view, for
 the second picture. Nothing leaves the machine: Chromium runs with the
 network-free flags below and only talks to 127.0.0.1.
 
@@ -24,6 +24,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.parse
 from collections.abc import Iterator
@@ -101,38 +102,90 @@ def _settle(page: object, *, min_wait_s: float, max_wait_s: float) -> bytes:
         last = png
 
 
-#: Where the current-time field of the (collapsed) time panel sits, as fractions of the page:
-#: bottom right. Clicking it turns it into a text field.
-TIME_FIELD = (0.94, 0.985)
-#: The maximise button of the view in the lower right pane (the top-down view's tab pane).
-MAXIMISE_TOP = (0.989, 0.52)
+def _trackers(rrd: Path) -> list[str]:
+    """The trackers of a replay .rrd, from its ``events/<t>`` entities."""
+    from rerun.chunk import RrdReader
+
+    names = set()
+    for chunk in RrdReader(rrd).stream():
+        parts = str(chunk.entity_path).strip("/").split("/")
+        if len(parts) == 2 and parts[0] == "events" and parts[1] != "run":
+            names.add(parts[1])
+    return sorted(names)
+
+
+def _rrd_tool(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "rerun", "rrd", *args], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
+    """The .rrd the viewer opens: ``rrd`` up to ``at_s`` with a blueprint that follows its end.
+
+    1. ``rerun rrd split`` on the ``time`` timeline keeps what was logged before ``at_s``;
+    2. ``rerun rrd filter`` drops the crops and LRF_p images, which no picture shows;
+    3. ``rerun rrd merge`` adds the blueprint (the default layout, or the top-down view alone),
+       whose time panel follows the newest data, so the cursor stops on the last frame.
+    """
+    import rerun.blueprint as rrb
+
+    from replay.blueprint import TIMELINES, default_blueprint, top_down_view
+    from replay.rerun_log import APPLICATION_ID
+
+    trackers = _trackers(rrd)
+    parts = tmp / "parts"
+    parts.mkdir()
+    _rrd_tool("split", "--output-dir", str(parts), "--timeline", TIMELINES[0],
+              "--time", str(round((at_s + 0.05) * 1e9)), str(rrd))
+    first = sorted(parts.glob("*_0ns__*.rrd"))
+    if not first:
+        raise SystemExit(f"{rrd}: nothing was logged before {at_s} s")
+    drop = [p for t in trackers for p in (f"/camera/{t}/c_p", f"/camera/{t}/c_tau",
+                                          f"/camera/{t}/sample", f"/lrf/{t}/patch")]
+    light = tmp / "light.rrd"
+    _rrd_tool("filter", *[a for p in drop for a in ("--drop-entity", p)], "-o", str(light),
+              str(first[0]))
+    if view == "top":
+        paths = ["world/path/robot", "world/path/truth", "world/path/others",
+                 *[f"world/path/{t}" for t in trackers]]
+        trails = {p: rrb.VisibleTimeRanges([_trail(tl) for tl in TIMELINES]) for p in paths}
+        bp = rrb.Blueprint(top_down_view(trackers, overrides=trails),
+                           rrb.BlueprintPanel(state="collapsed"),
+                           rrb.SelectionPanel(state="collapsed"),
+                           rrb.TimePanel(state="collapsed", timeline=TIMELINES[0],
+                                         play_state="following"))
+    else:
+        bp = default_blueprint(trackers, live=True)
+    rbl = tmp / "layout.rbl"
+    bp.save(APPLICATION_ID, rbl)
+    out = tmp / "shot.rrd"
+    _rrd_tool("merge", "-o", str(out), str(light), str(rbl))
+    return out
+
+
+def _trail(timeline: str) -> object:
+    import rerun as rr
+
+    return rr.VisibleTimeRange(timeline, start=rr.TimeRangeBoundary.infinite(),
+                               end=rr.TimeRangeBoundary.cursor_relative())
 
 
 def shoot(rrd: Path, at_s: float, out: Path, *, view: str = "default", width: int = 1600,
-          height: int = 900, min_wait_s: float = 20.0, max_wait_s: float = 300.0) -> Path:
+          height: int = 900, min_wait_s: float = 20.0, max_wait_s: float = 600.0) -> Path:
     """Save a PNG of the viewer showing ``rrd`` at ``at_s`` seconds on the ``time`` timeline."""
     from playwright.sync_api import sync_playwright
 
-    with serve([rrd]) as (web, grpc), sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
-        try:
-            page = browser.new_page(viewport={"width": width, "height": height})
-            page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
-                      timeout=120_000)
-            loaded = _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)
-            if os.environ.get("SCREENSHOT_DEBUG"):
-                out.with_suffix(".loaded.png").write_bytes(loaded)
-            page.mouse.click(TIME_FIELD[0] * width, TIME_FIELD[1] * height)
-            page.keyboard.press("Control+A")
-            page.keyboard.type(f"{at_s:g}")
-            page.keyboard.press("Enter")
-            if view == "top":
-                page.mouse.move(0.8 * width, 0.7 * height)  # the buttons show on hover
-                page.mouse.click(MAXIMISE_TOP[0] * width, MAXIMISE_TOP[1] * height)
-            page.mouse.move(1, 1)
-            png = _settle(page, min_wait_s=10.0, max_wait_s=max_wait_s)
-        finally:
-            browser.close()
+    with tempfile.TemporaryDirectory() as tmp:
+        shot = prepare(rrd, at_s, view, Path(tmp))
+        with serve([shot]) as (web, grpc), sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
+            try:
+                page = browser.new_page(viewport={"width": width, "height": height})
+                page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
+                          timeout=120_000)
+                png = _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)
+            finally:
+                browser.close()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
     return _shrink(out)
@@ -160,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="the default layout, or the top-down world view alone")
     ap.add_argument("--width", type=int, default=1600)
     ap.add_argument("--height", type=int, default=900)
-    ap.add_argument("--max-wait-s", type=float, default=240.0,
+    ap.add_argument("--max-wait-s", type=float, default=600.0,
                     help="give up waiting for the viewer to settle after this long")
     args = ap.parse_args(argv)
     if not args.rrd.is_file():
