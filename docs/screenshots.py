@@ -8,8 +8,9 @@ headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install re
 opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
 is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since the first scan)
 and served with a blueprint that follows the newest data, so the cursor stops on the last frame
-before the cut (see :func:`prepare`). The viewer is done when two captures 5 s apart match. ``--view top`` uses a blueprint whose only view is the top-down world view, for
-the second picture. Nothing leaves the machine: Chromium runs with the
+before the cut (see :func:`prepare`). The viewer is done when two captures 5 s apart match.
+``--view top`` uses a blueprint whose only view is the top-down world view, for the second
+picture. Nothing leaves the machine: Chromium runs with the
 network-free flags below and only talks to 127.0.0.1.
 
 The default .rrd comes from ``replay run recordings/03_hard_table_crossing -t alg1 -t mil``.

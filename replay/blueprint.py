@@ -15,7 +15,8 @@ The default timeline is ``time``: seconds since the first scan.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -74,7 +75,8 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
     )
     paths = ["world/path/robot", "world/path/truth", "world/path/others",
              *[f"world/path/{t}" for t in ts]]
-    trails = {p: rrb.VisibleTimeRanges([_always(tl) for tl in TIMELINES]) for p in paths}
+    trails: dict[Any, Any] = {p: rrb.VisibleTimeRanges([_always(tl) for tl in TIMELINES])
+                              for p in paths}
     world = rrb.Spatial3DView(name="world 3D", origin="world", overrides=dict(trails))
     top = top_down_view(ts, overrides=trails)
     decision = rrb.Grid(
@@ -122,7 +124,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
 
 
 def top_down_view(trackers: Sequence[str], *,
-                  overrides: dict[str, rrb.VisibleTimeRanges] | None = None) -> rrb.Spatial3DView:
+                  overrides: Mapping[Any, Any] | None = None) -> rrb.Spatial3DView:
     """The odom plane from straight above, following the robot (see the module docstring)."""
     contents = ["+ world/**", "- world/robot/camera", "- world/robot/camera/**",
                 *[f"+ world/{t}/{leaf}/**" for t in trackers for leaf in ("gate", "tracks")]]
