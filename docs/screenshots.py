@@ -7,8 +7,9 @@ How it works: ``rerun --serve-web`` serves the .rrd and the web viewer, bound to
 headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install replay[docs]``)
 opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
 is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since the first scan)
-and served with a blueprint that follows the newest data, so the cursor stops on the last frame
-before the cut (see :func:`prepare`). The viewer is done when two captures 5 s apart match.
+and served with a blueprint that plays once without looping; a key press starts it, so the
+cursor stops on the last frame before the cut (see :func:`prepare`). The viewer is done when two
+captures 5 s apart match.
 ``--view top`` uses a blueprint whose only view is the top-down world view, for the second
 picture. Nothing leaves the machine: Chromium runs with the
 network-free flags below and only talks to 127.0.0.1.
@@ -78,29 +79,43 @@ def serve(rrds: list[Path]) -> Iterator[tuple[str, str]]:
             proc.wait(timeout=10)
 
 
-def _capture(page: object) -> bytes:
-    """A PNG of the page through the DevTools protocol (playwright's own screenshot waits for
-    web fonts the offline viewer never gets)."""
+def _capture(page: object, below_px: int = 0) -> bytes:
+    """A PNG of the page (from ``below_px`` down) through the DevTools protocol: playwright's
+    own screenshot waits for web fonts that the offline viewer never gets."""
     import base64
 
+    size = page.viewport_size  # type: ignore[attr-defined]
+    params: dict[str, object] = {"format": "png"}
+    if below_px:
+        params["clip"] = {"x": 0, "y": below_px, "width": size["width"],
+                          "height": size["height"] - below_px, "scale": 1}
     cdp = page.context.new_cdp_session(page)  # type: ignore[attr-defined]
     try:
-        return base64.b64decode(cdp.send("Page.captureScreenshot", {"format": "png"})["data"])
+        return base64.b64decode(cdp.send("Page.captureScreenshot", params)["data"])
     finally:
         cdp.detach()
 
 
 def _settle(page: object, *, min_wait_s: float, max_wait_s: float) -> bytes:
-    """Capture every 5 s until two captures are identical: the viewer has loaded and drawn."""
+    """Capture every 5 s until two captures are identical: the viewer has loaded and drawn.
+
+    The top bar is left out of the comparison: its latency figure changes all the time.
+    """
     t0 = time.monotonic()
     last = b""
     while True:
         time.sleep(5.0)
-        png = _capture(page)
+        png = _capture(page, below_px=TOP_BAR_PX)
         waited = time.monotonic() - t0
         if (png == last and waited >= min_wait_s) or waited >= max_wait_s:
-            return png
+            return _capture(page)
         last = png
+
+
+#: Height of the viewer's top bar in CSS pixels.
+TOP_BAR_PX = 36
+#: A spot in the event log's empty lower part: a click there focuses the viewer, selects nothing.
+FOCUS_SPOT = (0.85, 0.4)
 
 
 def _trackers(rrd: Path) -> list[str]:
@@ -126,7 +141,7 @@ def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
     1. ``rerun rrd split`` on the ``time`` timeline keeps what was logged before ``at_s``;
     2. ``rerun rrd filter`` drops the crops and LRF_p images, which no picture shows;
     3. ``rerun rrd merge`` adds the blueprint (the default layout, or the top-down view alone),
-       whose time panel follows the newest data, so the cursor stops on the last frame.
+       whose time panel plays once, fast and without looping: it stops on the last frame.
     """
     import rerun.blueprint as rrb
 
@@ -150,18 +165,22 @@ def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
         paths = ["world/path/robot", "world/path/truth", "world/path/others",
                  *[f"world/path/{t}" for t in trackers]]
         trails = {p: rrb.VisibleTimeRanges([_trail(tl) for tl in TIMELINES]) for p in paths}
-        bp = rrb.Blueprint(top_down_view(trackers, overrides=trails),
-                           rrb.BlueprintPanel(state="collapsed"),
-                           rrb.SelectionPanel(state="collapsed"),
-                           rrb.TimePanel(state="collapsed", timeline=TIMELINES[0],
-                                         play_state="following"))
+        views: rrb.Container | rrb.View = top_down_view(trackers, overrides=trails)
     else:
-        bp = default_blueprint(trackers, live=True)
+        views = default_blueprint(trackers).root_container  # type: ignore[assignment]
+    bp = rrb.Blueprint(views, rrb.BlueprintPanel(state="collapsed"),
+                       rrb.SelectionPanel(state="collapsed"),
+                       rrb.TimePanel(state="collapsed", timeline=TIMELINES[0], play_state="paused",
+                                     playback_speed=PLAY_SPEED, loop_mode="off"))
     rbl = tmp / "layout.rbl"
     bp.save(APPLICATION_ID, rbl)
     out = tmp / "shot.rrd"
     _rrd_tool("merge", "-o", str(out), str(light), str(rbl))
     return out
+
+
+#: Playback speed of the run to the cut: 10 s of recording a second.
+PLAY_SPEED = 10.0
 
 
 def _trail(timeline: str) -> object:
@@ -184,7 +203,11 @@ def shoot(rrd: Path, at_s: float, out: Path, *, view: str = "default", width: in
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
                           timeout=120_000)
-                png = _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)
+                _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)  # loaded
+                # Play: with loop off the cursor runs to the end of the cut and stops there.
+                page.mouse.click(FOCUS_SPOT[0] * width, FOCUS_SPOT[1] * height)
+                page.keyboard.press("Space")
+                png = _settle(page, min_wait_s=10.0, max_wait_s=max_wait_s)
             finally:
                 browser.close()
     out.parent.mkdir(parents=True, exist_ok=True)
