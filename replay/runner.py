@@ -235,7 +235,7 @@ def run_replay(
         sha256 = recording_sha256 or sha256_of()
         tables = {name: run_dir / f"{name}.parquet" for name in names}
         table_meta = parquet_metadata(run_manifest(sha256, cfg, names, start_s, end_s))
-        writers = {name: TableWriter(tables[name], table_meta) for name in names}
+        writers = {name: TableWriter(tables[name], table_meta, meta.rig) for name in names}
         run_meta = RunMeta(
             recording_path=path, recording_name=meta.name, recording_sha256=sha256,
             recording_format=meta.format, rig=meta.rig, config=cfg, trackers=tuple(names),
@@ -275,7 +275,8 @@ def run_replay(
             entries = {}
             for name in names:
                 score = score_run(pd.read_parquet(tables[name]), cfg.scoring, tracker=name,
-                                  annotations=annotations)
+                                  annotations=annotations,
+                                  theta=getattr(cfg.tracker(name), "theta", None))
                 entries[name] = tracker_entry(score, cfg.tracker(name), states[name])
             summary = build_summary(
                 recording=path.resolve(), sha256=sha256, fmt=meta.format,

@@ -278,6 +278,8 @@ class RunScore:
     note: str = ""
     #: CLEAR MOT at ``fp_radius_m`` (replay.clear_mot.KEYS); empty when unscored.
     clear_mot: dict[str, Any] = field(default_factory=dict)
+    #: Every (merged) false-positive and lost episode with its cause (replay.attribution).
+    episodes: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN becomes None)."""
@@ -393,12 +395,16 @@ def effective_classes(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = ""
 
 
 def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
-              annotations: Sequence[AnnotationEvent] = ()) -> RunScore:
+              annotations: Sequence[AnnotationEvent] = (), theta: float | None = None
+              ) -> RunScore:
     """Score one tracker's per-frame table by the paper's protocol plus the continuous metrics.
 
     Truth frames are classed again from the odom columns (:func:`classify_table`); ``annotations``
     (any trackers; those for ``tracker`` or ``"*"`` are used) class the truth-free frames.
+    ``theta`` (the tracker's acceptance threshold, if any) refines the causes of losses.
     """
+    from replay.attribution import episodes
+
     df = df.sort_values("stamp_ns", kind="stable").reset_index(drop=True) if len(df) else df
     if len(df) == 0:
         return RunScore(False, "none", dict(_UNSCORED_PAPER), {}, note="the table has no frames")
@@ -428,7 +434,9 @@ def score_run(df: pd.DataFrame, cfg: ScoringConfig, *, tracker: str = "",
     from replay.clear_mot import clear_mot
 
     mot = clear_mot(df, cfg.fp_radius_m)
-    return RunScore(True, source, paper, continuous, disagreements, note, mot)
+    eps = episodes(table, merge_gap_s=cfg.merge_gap_s, theta=theta, classes=list(cls))
+    return RunScore(True, source, paper, continuous, disagreements, note, clear_mot=mot,
+                    episodes=[e.to_dict() for e in eps])
 
 
 def time_basis(table: pd.DataFrame, cls: npt.NDArray[np.object_], end_row: int
