@@ -289,6 +289,14 @@ class RecordingWriter:
         os.replace(src, self.path)
 
     # ------------------------------------------------------------------ writing
+    def set_metadata(self, key: str, value: str) -> bool:
+        """Keep ``key: value`` where the format has a place for it: a ROS 2 bag's
+        ``custom_data`` (metadata.yaml). Returns whether it was kept."""
+        if isinstance(self._writer, Writer2):
+            self._writer.set_custom_data(key, value)
+            return True
+        return False
+
     def add_topic(self, topic: str, msgtype: str) -> None:
         """Declare ``topic`` with a message type such as ``sensor_msgs/msg/LaserScan``."""
         if topic in self._conns:

@@ -106,8 +106,7 @@ class SimPerson:
                                               physicsClientId=self.cid)
             verts, idx = _skirt_mesh(self.person.height_m / 1.7)
             col = p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=self.cid)
-            vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx,
-                                      rgbaColor=colors.bottom, physicsClientId=self.cid)
+            vis = world.render.mesh(verts, idx, None, colors.bottom)
             self.skirt = int(p.createMultiBody(1.0, col, vis, HIDDEN_XYZ,
                                                physicsClientId=self.cid))
         self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))

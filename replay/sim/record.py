@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,7 @@ class SimResult:
     duration_s: float
     scans: int
     images: int
+    renderer: str = "tiny"
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +114,7 @@ class ClosedLoop:
     made in a fresh process.
     """
 
-    def __init__(self, name: str, rig: Rig, live: LiveTrack) -> None:
+    def __init__(self, name: str, rig: Rig, live: LiveTrack, config: Any = None) -> None:
         from replay.config import ReplayConfig
         from replay.trackers import create, names
 
@@ -120,7 +122,7 @@ class ClosedLoop:
             raise ScenarioError(f"robot.follow: {name!r} is not oracle or a tracker "
                                 f"({', '.join(names())})")
         self.tracker = create(name)
-        self.tracker.reset(rig, ReplayConfig().tracker(name))
+        self.tracker.reset(rig, ReplayConfig().tracker(name) if config is None else config)
         self.rig, self.live = rig, live
         self.image: CameraImage | None = None
         self.index = 0
@@ -153,13 +155,14 @@ class ClosedLoop:
 class Simulation:
     """The scene for one scenario; samples sensors at any time (used by ``simulate`` and tests)."""
 
-    def __init__(self, sc: Scenario, *, duration_s: float | None = None) -> None:
-        self.sc = sc
+    def __init__(self, sc: Scenario, *, duration_s: float | None = None, renderer: str = "tiny",
+                 follow_config: Any = None) -> None:
+        self.sc, self.follow_config = sc, follow_config
         self.duration_s = min(sc.duration_s, duration_s) if duration_s else sc.duration_s
         self.rig = load_profile(sc.rig)
         self.plan = plan(sc, self.duration_s)
         self.world = SimWorld(sc.world, routes=[xy for p in (sc.target, *sc.people)
-                                                for xy in p.route])
+                                                for xy in p.route], renderer=renderer)
         cycle = WalkCycle.load()
         self.target = SimPerson(self.world, sc.target, cycle)
         self.others = [SimPerson(self.world, p, cycle) for p in sc.people]
@@ -201,7 +204,8 @@ class Simulation:
 
     def closed_loop(self) -> ClosedLoop | None:
         if isinstance(self.plan.robot, LiveTrack):
-            return ClosedLoop(self.sc.robot.follow, self.rig, self.plan.robot)
+            return ClosedLoop(self.sc.robot.follow, self.rig, self.plan.robot,
+                              self.follow_config)
         return None
 
     def scan(self, t_s: float, rng: np.random.Generator) -> np.ndarray:
@@ -230,18 +234,26 @@ def output_path(sc: Scenario, out_dir: Path) -> Path:
 
 
 def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
-             progress: Progress | None = None) -> SimResult:
-    """Simulate ``sc`` and write ``out_dir/<name>`` (a ROS 2 bag folder, or ``<name>.bag``)."""
+             progress: Progress | None = None, renderer: str = "auto",
+             follow_config: Any = None) -> SimResult:
+    """Simulate ``sc`` and write ``out_dir/<name>`` (a ROS 2 bag folder, or ``<name>.bag``).
+
+    ``renderer``: auto, egl or tiny (replay.sim.render); the one used is named in a ROS 2 bag's
+    ``custom_data`` (``replay.renderer``). ``follow_config``: the closed-loop tracker's config.
+    """
     import cv2
 
+    from replay.sim.render import resolve
     from replay.writers import BagFormat, RecordingWriter
 
     path = output_path(sc, out_dir)
     rng = np.random.default_rng(sc.seed)
     delay_ns = round(sc.log_delay_ms * 1e6)
     scans = images = 0
-    with Simulation(sc, duration_s=duration_s) as sim, RecordingWriter(
-            path, BagFormat(sc.format.value)) as w:
+    drawn = resolve(renderer) if sc.camera.enabled else resolve("tiny")
+    with Simulation(sc, duration_s=duration_s, renderer=drawn, follow_config=follow_config
+                    ) as sim, RecordingWriter(path, BagFormat(sc.format.value)) as w:
+        w.set_metadata("replay.renderer", drawn.value)
         m, rig, cam = w.msgs, sim.rig, sc.camera
         jpeg = cam.encoding is ImageEncoding.JPEG
         w.add_topic(sc.laser.topic, "sensor_msgs/msg/LaserScan")
@@ -306,4 +318,4 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                 if loop is not None:
                     loop.see_image(stamp, rig.camera_frame, data, encoding, bgr)
                 images += 1
-    return SimResult(path, sc.name, sim.duration_s, scans, images)
+    return SimResult(path, sc.name, sim.duration_s, scans, images, drawn.value)

@@ -1,4 +1,4 @@
-"""The simulated laser (rayTestBatch) and camera (TinyRenderer), both placed through the rig.
+"""The simulated laser (rayTestBatch) and camera (replay.sim.render), both placed through the rig.
 
 Laser: one ray per beam from the laser origin out to ``range_max_m``; the first hit gives the
 range. Gaussian range noise is added and a small share of beams drop out; beams with no return
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -98,10 +97,4 @@ class CameraSensor:
         eye = optical.translation
         forward, down = optical.rotation[:, 2], optical.rotation[:, 1]
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), (-down).tolist())
-        out: Any = p.getCameraImage(
-            self.width, self.height, view, self.projection, renderer=p.ER_TINY_RENDERER,
-            shadow=0, lightDirection=(0.4, -0.3, 1.0), lightAmbientCoeff=0.55,
-            lightDiffuseCoeff=0.5, lightSpecularCoeff=0.02,
-            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.world.cid)
-        rgba = np.asarray(out[2], dtype=np.uint8).reshape(self.height, self.width, 4)
-        return np.ascontiguousarray(rgba[:, :, 2::-1])
+        return self.world.render.image(self.width, self.height, view, self.projection)

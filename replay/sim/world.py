@@ -146,10 +146,14 @@ def fig1e_world(
 class SimWorld:
     """A pybullet DIRECT client holding the static scene."""
 
-    def __init__(self, world: World, *, routes: Sequence[XY] = ()) -> None:
+    def __init__(self, world: World, *, routes: Sequence[XY] = (),
+                 renderer: str = "tiny") -> None:
+        from replay.sim.render import RenderBackend
+
         self.p = import_pybullet()
         with quiet():
             self.cid = self.p.connect(self.p.DIRECT)
+            self.render = RenderBackend.attach(renderer, self.p, self.cid)
             import pybullet_data
 
             self.p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.cid)
@@ -165,6 +169,7 @@ class SimWorld:
             self.floor_and_ceiling(lo, hi, world.floor_rgba, ceiling=bool(rooms))
 
     def close(self) -> None:
+        self.render.close()
         with contextlib.suppress(Exception):
             self.p.disconnect(physicsClientId=self.cid)
 
@@ -177,8 +182,7 @@ class SimWorld:
         col = (p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.cid)
                if collide else -1)
         verts, idx, normals = tiled_box(half, faces)
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx, normals=normals,
-                                  rgbaColor=rgba, physicsClientId=self.cid)
+        vis = self.render.mesh(verts, idx, normals, rgba)
         body = int(p.createMultiBody(0, col, vis, pos, p.getQuaternionFromEuler((0, 0, yaw)),
                                      physicsClientId=self.cid))
         self.bodies.append(body)

@@ -1,0 +1,200 @@
+"""Camera renderers for the simulator: PyBullet's CPU TinyRenderer, or its EGL plugin.
+
+Both draw the same scene (the same bodies, colours and pinhole) into the same 640x480 BGR image;
+the recording then holds the same JPEG either way. Measured here (``benchmarks/sim.py``), the EGL
+plugin on Mesa's software EGL (llvmpipe) costs a third to a half of the TinyRenderer's CPU time
+per frame at 640x480, so it is the default where it works (``auto``).
+
+Facts about the EGL plugin (pybullet 3.2, Mesa 22), checked here:
+
+- It must be loaded right after ``connect``: bodies created before it are not drawn.
+- Visual meshes given as in-memory vertices (``createVisualShape(GEOM_MESH, vertices=...)``)
+  crash it (a segfault while "extracting mesh"); the same meshes written as Wavefront OBJ files
+  and loaded with ``fileName`` work. :meth:`RenderBackend.mesh` does that for EGL.
+- Every plain render also draws a 4096x4096 shadow map, whatever ``shadow`` says: about 20 ms of
+  a 16-bit clear per frame on llvmpipe. The projective-texture mode (the camera's own view and
+  projection as the projector) skips that pass and draws the same colours.
+- Where EGL or its Mesa driver is missing, loading the plugin may end the process. So
+  :func:`egl_available` asks a child process once (per process tree: the answer is kept in the
+  environment, which spawned workers inherit).
+- The plugin is unloaded before the client disconnects.
+
+Install (Debian/Ubuntu): ``apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replay.errors import ScenarioError
+
+#: Environment variable caching the EGL probe ("1" works, "0" does not) for child processes.
+EGL_PROBE_ENV = "REPLAY_EGL_OK"
+PROBE_TIMEOUT_S = 60.0
+#: TinyRenderer lighting (EGL uses the plugin's own light; the test keeps them comparable).
+TINY_LIGHT = {"lightDirection": (0.4, -0.3, 1.0), "lightAmbientCoeff": 0.55,
+              "lightDiffuseCoeff": 0.5, "lightSpecularCoeff": 0.02}
+
+
+class Renderer(enum.StrEnum):
+    """Which renderer draws the camera: ``auto`` picks EGL where it works, else TinyRenderer."""
+
+    AUTO = "auto"
+    EGL = "egl"
+    TINY = "tiny"
+
+
+def _egl_plugin_file() -> str | None:
+    import importlib.util
+
+    spec = importlib.util.find_spec("eglRenderer")
+    return spec.origin if spec is not None else None
+
+
+def _probe() -> None:
+    """Child-process body of :func:`egl_available`: load the plugin, draw one small frame."""
+    from replay.sim.world import import_pybullet
+
+    p = import_pybullet()
+    cid = p.connect(p.DIRECT)
+    backend = RenderBackend.attach(Renderer.EGL, p, cid)
+    vis = backend.mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [0, 1, 2], None, (1, 0, 0, 1))
+    p.createMultiBody(0, -1, vis, (0, 0, 1), physicsClientId=cid)
+    view = p.computeViewMatrix((0, 0, 3), (0, 0, 0), (0, 1, 0))
+    proj = p.computeProjectionMatrixFOV(60, 1.0, 0.05, 10)
+    img = backend.image(8, 8, view, proj)
+    backend.close()
+    p.disconnect(physicsClientId=cid)
+    print("egl-ok" if img.shape == (8, 8, 3) and int(img.max()) > 0 else "egl-blank")
+
+
+def egl_available(*, refresh: bool = False) -> bool:
+    """Whether the EGL plugin loads and draws here, asked once in a child process."""
+    cached = os.environ.get(EGL_PROBE_ENV)
+    if cached in ("0", "1") and not refresh:
+        return cached == "1"
+    ok = False
+    if _egl_plugin_file() is not None:
+        env = dict(os.environ)
+        env.setdefault("LP_NUM_THREADS", "1")
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", "from replay.sim.render import _probe; _probe()"],
+                capture_output=True, text=True, timeout=PROBE_TIMEOUT_S, env=env,
+                cwd=os.getcwd())
+            ok = done.returncode == 0 and "egl-ok" in done.stdout
+        except (OSError, subprocess.SubprocessError):
+            ok = False
+    os.environ[EGL_PROBE_ENV] = "1" if ok else "0"
+    return ok
+
+
+def resolve(renderer: Renderer | str) -> Renderer:
+    """``auto`` -> ``egl`` where it works, else ``tiny``; ``egl`` where it does not is an error."""
+    try:
+        which = Renderer(renderer)
+    except ValueError:
+        raise ScenarioError(f"renderer {renderer!r} is not one of "
+                            f"{', '.join(r.value for r in Renderer)}") from None
+    if which is Renderer.AUTO:
+        return Renderer.EGL if egl_available() else Renderer.TINY
+    if which is Renderer.EGL and not egl_available():
+        raise ScenarioError("renderer egl: PyBullet's EGL plugin does not work here (install "
+                            "libegl1 libegl-mesa0 libgl1-mesa-dri, or use --renderer tiny)")
+    return which
+
+
+class RenderBackend:
+    """The renderer bound to one PyBullet client: meshes it can draw, and camera images."""
+
+    def __init__(self, renderer: Renderer, p: Any, cid: int, plugin: int | None) -> None:
+        self.renderer = renderer
+        self.p, self.cid, self.plugin = p, cid, plugin
+        self._mesh_dir: Path | None = None
+        self._meshes = 0
+
+    @staticmethod
+    def attach(renderer: Renderer | str, p: Any, cid: int) -> RenderBackend:
+        """Set up ``renderer`` (``tiny`` or ``egl``, already resolved) on a fresh client."""
+        which = Renderer(renderer)
+        if which is Renderer.AUTO:
+            raise ValueError("resolve() the renderer before attaching it")
+        plugin = None
+        if which is Renderer.EGL:
+            path = _egl_plugin_file()
+            if path is None:
+                raise ScenarioError("renderer egl: pybullet has no eglRenderer plugin")
+            plugin = int(p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=cid))
+            if plugin < 0:
+                raise ScenarioError("renderer egl: PyBullet could not load its EGL plugin")
+        return RenderBackend(which, p, cid, plugin)
+
+    def mesh(self, vertices: Sequence[Sequence[float]], indices: Sequence[int],
+             normals: Sequence[Sequence[float]] | None, rgba: Sequence[float]) -> int:
+        """A visual shape for a triangle mesh (an OBJ file under EGL, in memory otherwise)."""
+        p = self.p
+        if self.renderer is Renderer.TINY:
+            kw: dict[str, Any] = {"normals": normals} if normals is not None else {}
+            return int(p.createVisualShape(p.GEOM_MESH, vertices=vertices, indices=indices,
+                                           rgbaColor=rgba, physicsClientId=self.cid, **kw))
+        if self._mesh_dir is None:
+            self._mesh_dir = Path(tempfile.mkdtemp(prefix="replay-sim-meshes-"))
+        self._meshes += 1
+        path = self._mesh_dir / f"mesh{self._meshes}.obj"
+        path.write_text(obj_text(vertices, indices, normals))
+        return int(p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=rgba,
+                                       physicsClientId=self.cid))
+
+    def image(self, width: int, height: int, view: Sequence[float],
+              projection: Sequence[float]) -> np.ndarray:
+        """A BGR uint8 image (``height`` x ``width`` x 3) of the scene."""
+        p = self.p
+        if self.renderer is Renderer.EGL:
+            out: Any = p.getCameraImage(
+                width, height, view, projection, renderer=p.ER_BULLET_HARDWARE_OPENGL,
+                flags=p.ER_NO_SEGMENTATION_MASK | p.ER_USE_PROJECTIVE_TEXTURE,
+                projectiveTextureView=view, projectiveTextureProj=projection,
+                physicsClientId=self.cid)
+        else:
+            out = p.getCameraImage(width, height, view, projection,
+                                   renderer=p.ER_TINY_RENDERER, shadow=0,
+                                   flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.cid,
+                                   **TINY_LIGHT)
+        rgba = np.asarray(out[2], dtype=np.uint8).reshape(height, width, 4)
+        return np.ascontiguousarray(rgba[:, :, 2::-1])
+
+    def close(self) -> None:
+        """Unload the plugin (before the client disconnects) and remove the mesh files."""
+        if self.plugin is not None:
+            from replay.sim.world import quiet
+
+            with contextlib.suppress(Exception), quiet():  # it says goodbye on stdout
+                self.p.unloadPlugin(self.plugin, physicsClientId=self.cid)
+            self.plugin = None
+        if self._mesh_dir is not None:
+            shutil.rmtree(self._mesh_dir, ignore_errors=True)
+            self._mesh_dir = None
+
+
+def obj_text(vertices: Sequence[Sequence[float]], indices: Sequence[int],
+             normals: Sequence[Sequence[float]] | None) -> str:
+    """A Wavefront OBJ of one triangle mesh (1-based indices; per-vertex normals if given)."""
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
+    if normals is not None:
+        lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in normals]
+    for k in range(0, len(indices) - 2, 3):
+        a, b, c = (int(i) + 1 for i in indices[k:k + 3])
+        lines.append(f"f {a}//{a} {b}//{b} {c}//{c}" if normals is not None
+                     else f"f {a} {b} {c}")
+    return "\n".join(lines) + "\n"
