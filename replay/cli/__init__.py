@@ -20,7 +20,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch")
+COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch", "protocol")
 
 
 def _version(value: bool) -> None:

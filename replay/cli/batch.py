@@ -1,4 +1,4 @@
-"""``replay batch`` (corpora and sweeps) and ``replay protocol`` (the paper's 400 runs). Thin."""
+"""``replay batch``: corpora and sweeps on local processes or Ray. Thin."""
 
 from __future__ import annotations
 
@@ -142,47 +142,6 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"results: {result.results_path}")
         if result.report_dir is not None:
             typer.echo(f"report: {result.report_dir}")
-        if result.errors:
-            raise typer.Exit(EXIT_BAD_INPUT)
-
-    @app.command("protocol")
-    @handle_errors
-    def protocol(
-        out: OutDir,
-        runs: Annotated[int, typer.Option(
-            "--runs", min=1, help="Recordings per speed and clothing, as `replay sim --suite "
-            "paper --runs` counts them (50: the paper's 100 per speed).")] = 50,
-        duration_s: Annotated[float | None, typer.Option(
-            "--duration-s", help="Cut each simulated run to this many seconds.")] = None,
-        workers: Workers = None,
-        ray: RayAddress = None,
-        seed: Annotated[int, typer.Option("--seed", help="Suite seed.")] = 0,
-        config: Annotated[Path | None, typer.Option("--config", help="Config TOML.")] = None,
-        set_: Annotated[list[str] | None, typer.Option(
-            "--set", help="Override a config field, e.g. alg1.n0_columns=common (repeatable).")
-        ] = None,
-    ) -> None:
-        """The paper's protocol: simulate the paper suite, run alg1 and mil, write Table 1.
-
-        The full protocol (100 runs per speed for each tracker, 400 in all, as in the paper) is
-        `replay protocol --out DIR`; a CI-sized one is `--runs 2 --duration-s 30`. Resumable:
-        finished recordings and units are kept in DIR. Writes DIR/protocol.md and DIR/report/.
-        """
-        from replay.config import load_config
-        from replay.protocol import run_protocol
-
-        cfg = load_config(config, set_ or [])
-        console = Console(stderr=True)
-        executor = _executor(workers, ray)
-        try:
-            with unit_progress(console, "simulate") as (on_start, on_outcome):
-                result = run_protocol(out, runs=runs, duration_s=duration_s, seed=seed,
-                                      cfg=cfg, executor=executor, on_start=on_start,
-                                      on_outcome=on_outcome)
-        finally:
-            executor.close()
-        typer.echo(result.markdown)
-        typer.echo(f"report: {result.report_dir}")
         if result.errors:
             raise typer.Exit(EXIT_BAD_INPUT)
 

@@ -55,9 +55,13 @@ def register(app: typer.Typer) -> None:
         follow: Annotated[str | None, typer.Option(
             "--follow", help="oracle (drive from truth, default) or a tracker (alg1, mil) "
             "driving the robot in closed loop.")] = None,
+        renderer: Annotated[str, typer.Option(
+            "--renderer", help="Camera renderer: auto (EGL where it works, else tiny), egl, "
+            "tiny (docs/protocol.md).")] = "auto",
     ) -> None:
         """Simulate scenarios in PyBullet and write recordings with ground truth."""
         from replay.sim.record import simulate
+        from replay.sim.render import resolve
         from replay.sim.suites import Suite
         from replay.sim.suites import suite as suite_scenarios
 
@@ -79,6 +83,7 @@ def register(app: typer.Typer) -> None:
                 dataclasses.replace(base, seed=first + i, name=f"{base.name}_s{first + i:03d}")
                 for i in range(runs)]
         scenarios = [_override(sc, fmt, camera_hz, follow) for sc in scenarios]
+        drawn = resolve(renderer)
         console = Console(stderr=True)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("sim s"), RealTimeColumn(), TimeElapsedColumn(),
@@ -91,11 +96,13 @@ def register(app: typer.Typer) -> None:
                 def tick(t_s: float, _total: float, task: TaskID = task) -> None:
                     bar.update(task, completed=round(t_s))
 
-                result = simulate(sc, out, duration_s=duration_s, progress=tick)
+                result = simulate(sc, out, duration_s=duration_s, progress=tick,
+                                  renderer=drawn)
                 bar.update(task, completed=round(length))
                 bar.advance(total)
                 console.print(f"wrote {result.path} ({result.duration_s:.1f} s, "
-                              f"{result.scans} scans, {result.images} images)")
+                              f"{result.scans} scans, {result.images} images, "
+                              f"{result.renderer} renderer)")
 
     del sim_cmd
 

@@ -5,7 +5,7 @@ range. Gaussian range noise is added and a small share of beams drop out; beams 
 and dropouts are written as inf. The sweep is taken as instantaneous (``time_increment = 0``).
 
 Camera: a pinhole with the rig's K, looking along the optical frame's +z; images come from the
-CPU TinyRenderer without shadows or segmentation, which is the main cost of a simulation.
+TinyRenderer or the EGL plugin (replay.sim.render), the main cost of a simulation.
 """
 
 from __future__ import annotations
