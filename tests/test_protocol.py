@@ -1,40 +1,153 @@
-"""`replay protocol` end to end: simulate a tiny paper suite, run both trackers, Table 1, resume."""
+"""`replay protocol` end to end: a tiny paper suite, open and closed loop, Table 1, resume, status."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
 from replay.cli import app
+from replay.config import ReplayConfig
+from replay.errors import ConfigError
+from replay.protocol import (
+    VARIANTS,
+    Column,
+    Loop,
+    columns_of,
+    default_columns,
+    parse_column,
+    protocol_status,
+    sim_jobs,
+)
+from replay.trackers import names
 
-pytest.importorskip("pybullet")
+NAMES = sorted(f"paper_{c}_v{v}_s000" for v in ("0.5", "0.9") for c in ("skirt", "trousers"))
 
 
-def test_protocol_simulates_replays_reports_and_resumes(tmp_path: Path) -> None:
+def test_columns_trackers_and_variants() -> None:
+    assert parse_column("mil") == Column("mil", "mil")
+    assert parse_column("alg1@common") is VARIANTS["alg1@common"]
+    common = VARIANTS["alg1@common"].config(ReplayConfig()).tracker("alg1")
+    assert common.n0_columns == "common" and common.init.init_sector_deg == 30
+    mine = parse_column("alg1@t30:theta=30, sigma_tau=5")
+    assert mine == Column("alg1@t30", "alg1", ("theta=30", "sigma_tau=5"))
+    assert mine.spec() == "alg1@t30:theta=30,sigma_tau=5"
+    cfg = mine.config(ReplayConfig())
+    assert (cfg.tracker("alg1").theta, cfg.tracker("alg1").sigma_tau) == (30, 5)
+    assert cfg.tracker("mil") == ReplayConfig().tracker("mil")
+    labels = [c.label for c in default_columns()]
+    assert labels == [*names(), "alg1@common"]
+    for bad, why in (("nope", "unknown tracker"), ("alg1@", "empty variant label"),
+                     ("alg1@x", "unknown variant"), ("alg1:theta=3", "needs a label"),
+                     ("alg1@x:", "no FIELD=VALUE")):
+        with pytest.raises(ConfigError, match=why):
+            parse_column(bad)
+    with pytest.raises(ConfigError, match="given twice: mil"):
+        columns_of(["mil", "alg1", "mil"])
+
+
+def _unit(root: Path, key: str, row: dict[str, object]) -> None:
+    (root / "units" / key).mkdir(parents=True)
+    (root / "units" / key / "unit.json").write_text(json.dumps({"key": key, "row": row}))
+
+
+def test_status_reads_the_files(tmp_path: Path) -> None:
+    state = {"schema": "replay.protocol/1", "loop": "open", "runs": 1, "duration_s": None,
+             "seed": 0, "columns": ["alg1", "mil"], "recordings": 4, "units": 8,
+             "simulated_s": 40.0, "replay_version": "0"}
+    (tmp_path / "protocol.json").write_text(json.dumps(state))
+    rec = tmp_path / "recordings"
+    for name in ("a", "b"):  # two of four recordings made: 5 CPU s for 10 simulated s each
+        (rec / name).mkdir(parents=True)
+        (rec / f".{name}.scenario").write_text(json.dumps(
+            {"fingerprint": "x", "cpu_s": 5.0, "wall_s": 6.0, "sim_s": 10.0}))
+    (rec / ".gone.scenario").write_text("{}")  # a marker without its recording is not done
+    _unit(tmp_path, "k1", {"label": "alg1", "loop": "open", "l_m": 10.0, "L_m": 20.0, "fp": 0,
+                           "unit_cpu_s": 3.0})
+    _unit(tmp_path, "k2", {"label": "alg1", "loop": "open", "l_m": 5.0, "L_m": 20.0, "fp": 1,
+                           "unit_cpu_s": 5.0})
+    _unit(tmp_path, "k3", {"label": "mil", "loop": "closed", "l_m": 1.0, "L_m": 20.0, "fp": 1})
+    st = protocol_status(tmp_path)
+    assert (st.recordings_done, st.units_done) == (2, 2)  # the closed-loop unit is not ours
+    assert st.mu == {"alg1": 0.5 * (1 + 15 / 40 - 1 / 2)}
+    assert st.sim_cpu_s_per_sim_s == 10.0 / 20.0
+    assert st.unit_cpu_s == (3.0 + 5.0) / 2
+    # left: 2 recordings (half of the 40 simulated s) at 0.5 CPU s/s, 6 units at 4 CPU s
+    assert st.remaining_cpu_s == 20.0 * 0.5 + 6 * 4.0
+    assert st.projected_hours == pytest.approx(34.0 / 2 / 3600)
+    assert not st.finished
+    shown = CliRunner().invoke(app, ["protocol", "--status", str(tmp_path)])
+    assert shown.exit_code == 0, shown.output
+    assert "recordings: 2 of 4" in shown.output and "units: 2 of 8" in shown.output
+    assert "mu alg1: 0.438 over 2 run(s)" in shown.output
+    assert "2.00x real time" in shown.output and "h left on 2 cores" in shown.output
+    missing = CliRunner().invoke(app, ["protocol", "--status", str(tmp_path / "nothing")])
+    assert missing.exit_code == 2 and "no protocol.json" in missing.output
+
+
+pybullet = pytest.importorskip("pybullet")
+
+
+def _markers(out: Path) -> dict[Path, int]:
+    return {p: p.stat().st_mtime_ns for p in (out / "units").rglob("unit.json")}
+
+
+def test_open_loop_protocol_reports_resumes_and_guards_its_folder(tmp_path: Path) -> None:
     out = tmp_path / "protocol"
     args = ["protocol", "--runs", "1", "--duration-s", "2", "--workers", "2", "--out", str(out),
-            "--set", "alg1.n0_columns=common"]
+            "-t", "alg1", "-t", "alg1@c:n0_columns=common", "--renderer", "tiny"]
     first = CliRunner().invoke(app, args)
     assert first.exit_code == 0, first.output
     recordings = sorted(p.name for p in (out / "recordings").iterdir() if p.is_dir())
-    assert recordings == sorted(f"paper_{c}_v{v}_s000" for v in ("0.5", "0.9")
-                                for c in ("skirt", "trousers"))
+    assert recordings == NAMES
     text = (out / "protocol.md").read_text()
-    assert "4 recordings of the `paper` suite" in text
-    assert "8 tracker runs" in text
-    assert "paper MIL sim 0.5" in text  # the paper's Table 1 beside ours
-    assert "Total accuracy score" in text
-    assert (out / "report" / "table1.csv").is_file()
-    summaries = list((out / "units").rglob("summary.json"))
-    assert len(summaries) == 8
-    alg1 = [json.loads(p.read_text()) for p in summaries]
-    assert {s["trackers"].get("alg1", {}).get("config", {}).get("n0_columns") for s in alg1} \
-        >= {"common"}
-    marks = {p: p.stat().st_mtime_ns for p in (out / "units").rglob("unit.json")}
+    assert "(simulated, open loop)" in text and "an oracle robot followed the truth" in text
+    assert "4 recordings of the `paper` suite" in text and "8 tracker runs" in text
+    assert "Camera renderer: tiny (4 recordings)" in text
+    assert "paper MIL sim 0.5" in text and "alg1@c 0.9" in text  # the paper's columns beside
+    assert "mu 95% bootstrap interval" in text
+    df = pd.read_parquet(out / "results.parquet")
+    assert sorted(df["tracker"]) == ["alg1"] * 4 + ["alg1@c"] * 4
+    assert set(df["tracker_base"]) == {"alg1"} and set(df["loop"]) == {"open"}
+    assert (df["unit_cpu_s"] > 0).all()
+    configs = {json.loads(p.read_text())["trackers"]["alg1"]["config"]["n0_columns"]
+               for p in (out / "units").rglob("summary.json")}
+    assert configs == {"all", "common"}
+    marks = _markers(out)
     assert len(marks) == 8
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0, again.output
-    assert {p: p.stat().st_mtime_ns for p in marks} == marks  # nothing was recomputed
+    assert _markers(out) == marks  # nothing was recomputed
+    status = CliRunner().invoke(app, ["protocol", "--status", str(out)])
+    assert "units: 8 of 8 (finished, report written)" in status.output, status.output
+    other = CliRunner().invoke(app, [*args, "--closed-loop"])
+    assert other.exit_code == 2 and "holds another protocol (loop 'open' -> 'closed')" in \
+        other.output
+
+
+def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path) -> None:
+    out = tmp_path / "closed"
+    args = ["protocol", "--closed-loop", "--runs", "1", "--duration-s", "2", "--workers", "2",
+            "--out", str(out), "-t", "mil", "--renderer", "tiny"]
+    first = CliRunner().invoke(app, args)
+    assert first.exit_code == 0, first.output
+    made = sorted(p.name for p in (out / "recordings" / "mil").iterdir() if p.is_dir())
+    assert made == NAMES
+    jobs = sim_jobs(out, loop=Loop.CLOSED, columns=[Column("mil", "mil")], runs=1, seed=0,
+                    cfg=ReplayConfig())
+    assert {j.scenario.robot.follow for j in jobs} == {"mil"}  # mil drove, not the oracle
+    assert protocol_status(out).recordings_done == 4
+    text = (out / "protocol.md").read_text()
+    assert "(simulated, closed loop)" in text and "drove the robot" in text
+    df = pd.read_parquet(out / "results.parquet")
+    assert list(df["tracker"]) == ["mil"] * 4 and set(df["loop"]) == {"closed"}
+    assert df["recording_path"].map(lambda p: Path(p).parent.name == "mil").all()
+    assert all(math.isfinite(v) for v in df["robot_m"])
+    marks = _markers(out)
+    again = CliRunner().invoke(app, args)
+    assert again.exit_code == 0, again.output
+    assert _markers(out) == marks
