@@ -1,0 +1,156 @@
+"""What one protocol unit costs, split, and the projected wall time of the full protocol.
+
+Measured in this process, one after the other, on one recording of the paper suite cut to
+``--duration-s`` (CPU time, since the machine is shared):
+
+- simulation: CPU per simulated second with the oracle robot (open loop) and with each
+  column's tracker driving (closed loop), plus the set-up of one simulation (world, meshes,
+  renderer) and the start of a fresh worker process (interpreter, imports);
+- a replay unit per column: reading (frames paired, images decoded), the tracker's steps,
+  scoring (every frame against truth, then Eq. 5 and the continuous metrics on the table) and
+  the rest of ``run_replay`` (writing the table and the summary).
+
+The projection scales these by the full protocol's simulated seconds (``replay protocol`` with
+``--runs 50``: 200 recordings, 100 per speed, each the whole route) and divides by 2 cores,
+as if both were free; the targets are 1.5 h open loop and 3 h closed loop (DESIGN 15).
+
+    python benchmarks/protocol_cost.py [--duration-s 20] [-t alg1 -t mil] [--renderer auto]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+os.environ.setdefault("LP_NUM_THREADS", "1")  # one core, as a protocol worker runs
+
+from replay.config import ReplayConfig  # noqa: E402
+from replay.frames import open_frames  # noqa: E402
+from replay.protocol import PAPER_RUNS, PROJECTED_CORES, Column, columns_of  # noqa: E402
+from replay.runner import run_replay, score_step  # noqa: E402
+from replay.scoring import score_run  # noqa: E402
+from replay.sim.record import Simulation, simulate  # noqa: E402
+from replay.sim.render import resolve  # noqa: E402
+from replay.sim.suites import suite  # noqa: E402
+from replay.trackers import create  # noqa: E402
+
+WORKER_START = "import replay.batch, replay.runner, replay.trackers, replay.sim.record, cv2"
+
+
+def cpu(fn: Any, *args: Any, **kwargs: Any) -> tuple[float, Any]:
+    t0 = time.process_time()
+    out = fn(*args, **kwargs)
+    return time.process_time() - t0, out
+
+
+def process_start_cpu_s() -> float:
+    """CPU of a fresh interpreter importing what a unit imports (a spawned worker's start)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([sys.executable, "-c", WORKER_START], check=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def unit_split(rec: Path, col: Column, cfg: ReplayConfig, tmp: Path) -> dict[str, float]:
+    """CPU seconds of reading, tracker steps and the rest of one replay unit."""
+    ccfg = col.config(cfg)
+
+    def read() -> tuple[list[Any], Any]:
+        with open_frames(rec, ccfg.frames) as fs:
+            frames = list(fs)
+            for f in frames:
+                if f.image is not None:
+                    f.image.bgr  # noqa: B018 - decode, as the tracker would
+            return frames, fs.meta.rig
+
+    reading, (frames, rig) = cpu(read)
+    tracker = create(col.tracker)
+    tracker.reset(rig, ccfg.tracker(col.tracker))
+    stepping, steps = cpu(lambda: [tracker.step(f) for f in frames])
+    total, run = cpu(run_replay, rec, [col.tracker], ccfg, out_dir=tmp / col.label, sinks=(),
+                     isolate=False)
+    radius = ccfg.scoring.fp_radius_m
+
+    def score() -> None:
+        for f, s in zip(frames, steps, strict=True):
+            score_step(f, s, rig, radius)
+        score_run(pd.read_parquet(run.tables[col.tracker]), ccfg.scoring, tracker=col.tracker)
+
+    scoring, _ = cpu(score)
+    rest = max(0.0, total - reading - stepping - scoring)
+    return {"reading": reading, "tracker": stepping, "scoring": scoring, "rest": rest,
+            "total": total, "frames": len(frames)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("-t", "--tracker", action="append", default=None,
+                    help="Columns as `replay protocol -t` takes them (default: all).")
+    ap.add_argument("--renderer", default="auto")
+    args = ap.parse_args()
+    cols = columns_of(args.tracker)
+    cfg = ReplayConfig()
+    renderer = resolve(args.renderer)
+    d = args.duration_s
+    sc = next(s for s in suite("paper", runs=1) if "trousers_v0.5" in s.name)
+    full = list(suite("paper", runs=PAPER_RUNS))
+    full_s = sum(s.duration_s for s in full)
+    start = process_start_cpu_s()
+
+    def setup() -> None:
+        with Simulation(sc, renderer=renderer):
+            pass
+
+    setup_s, _ = cpu(setup)
+    print(f"recording {sc.name} cut to {d:g} s; renderer {renderer.value}; columns "
+          f"{', '.join(c.label for c in cols)}")
+    print(f"worker process start {start:.2f} CPU s; simulation set-up {setup_s:.2f} CPU s")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        sim_cpu, made = cpu(simulate, sc, tmp / "open", duration_s=d, renderer=renderer)
+        open_rate = max(0.0, sim_cpu - setup_s) / made.duration_s
+        print(f"simulation, oracle robot: {open_rate:.3f} CPU s per simulated s "
+              f"({1 / open_rate:.2f}x real time)")
+        closed_rate: dict[str, float] = {}
+        for col in cols:
+            driven = dataclasses.replace(sc, robot=dataclasses.replace(sc.robot,
+                                                                       follow=col.tracker))
+            c_cpu, _ = cpu(simulate, driven, tmp / "closed" / col.label, duration_s=d,
+                           renderer=renderer,
+                           follow_config=col.config(cfg).tracker(col.tracker))
+            closed_rate[col.label] = max(0.0, c_cpu - setup_s) / made.duration_s
+            print(f"simulation, {col.label} driving: {closed_rate[col.label]:.3f} CPU s per "
+                  f"simulated s ({1 / closed_rate[col.label]:.2f}x real time)")
+        units: dict[str, dict[str, float]] = {}
+        print(f"\nreplay unit per {made.duration_s:g} s recording, CPU s (and share):")
+        for col in cols:
+            u = units[col.label] = unit_split(made.path, col, cfg, tmp / "runs")
+            parts = "  ".join(f"{k} {u[k]:.2f} ({u[k] / u['total']:.0%})"
+                              for k in ("reading", "tracker", "scoring", "rest"))
+            print(f"  {col.label:>12}: {parts}  total {u['total']:.2f} "
+                  f"+ process start {start:.2f}")
+    n = len(full)
+    unit_cpu = sum(n * start + full_s * u["total"] / made.duration_s for u in units.values())
+    sim_open = n * (start + setup_s) + full_s * open_rate
+    sim_closed = sum(n * (start + setup_s) + full_s * r for r in closed_rate.values())
+    print(f"\nfull protocol: {n} scenarios, {full_s:.0f} simulated s, {len(cols)} columns; "
+          f"projected wall time on {PROJECTED_CORES} cores:")
+    for loop, sim_total, target in (("open", sim_open, 1.5), ("closed", sim_closed, 3.0)):
+        hours = (sim_total + unit_cpu) / PROJECTED_CORES / 3600
+        print(f"  {loop:>6} loop: simulation {sim_total / 3600:.2f} CPU h + units "
+              f"{unit_cpu / 3600:.2f} CPU h -> {hours:.2f} h (target {target:g} h)")
+
+
+if __name__ == "__main__":
+    main()
