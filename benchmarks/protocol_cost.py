@@ -34,15 +34,15 @@ import pandas as pd
 
 os.environ.setdefault("LP_NUM_THREADS", "1")  # one core, as a protocol worker runs
 
-from replay.config import ReplayConfig  # noqa: E402
-from replay.frames import open_frames  # noqa: E402
-from replay.protocol import PAPER_RUNS, PROJECTED_CORES, Column, columns_of  # noqa: E402
-from replay.runner import run_replay, score_step  # noqa: E402
-from replay.scoring import score_run  # noqa: E402
-from replay.sim.record import Simulation, simulate  # noqa: E402
-from replay.sim.render import resolve  # noqa: E402
-from replay.sim.suites import suite  # noqa: E402
-from replay.trackers import create  # noqa: E402
+from replay.config import ReplayConfig
+from replay.frames import open_frames
+from replay.protocol import PAPER_RUNS, PROJECTED_CORES, Column, columns_of
+from replay.runner import run_replay, score_step
+from replay.scoring import score_run
+from replay.sim.record import Simulation, simulate
+from replay.sim.render import resolve
+from replay.sim.suites import suite
+from replay.trackers import create
 
 WORKER_START = "import replay.batch, replay.runner, replay.trackers, replay.sim.record, cv2"
 

@@ -23,10 +23,10 @@ from typing import Any
 
 os.environ.setdefault("LP_NUM_THREADS", "1")  # one core, before the EGL driver loads
 
-from replay.sim import record  # noqa: E402
-from replay.sim.render import Renderer, egl_available  # noqa: E402
-from replay.sim.scenario import builtin_scenario  # noqa: E402
-from replay.sim.sensors import CameraSensor, LaserModel  # noqa: E402
+from replay.sim import record
+from replay.sim.render import Renderer, egl_available
+from replay.sim.scenario import builtin_scenario
+from replay.sim.sensors import CameraSensor, LaserModel
 
 SPENT = {"render": 0.0, "rays": 0.0}
 

@@ -1,4 +1,4 @@
-"""`replay protocol` end to end: a tiny paper suite, open and closed loop, Table 1, resume, status."""
+"""`replay protocol` end to end: tiny paper suites in open and closed loop, resume, status."""
 
 from __future__ import annotations
 
@@ -32,7 +32,8 @@ def test_columns_trackers_and_variants() -> None:
     assert parse_column("mil") == Column("mil", "mil")
     assert parse_column("alg1@common") is VARIANTS["alg1@common"]
     common = VARIANTS["alg1@common"].config(ReplayConfig()).tracker("alg1")
-    assert common.n0_columns == "common" and common.init.init_sector_deg == 30
+    assert common.n0_columns == "common"
+    assert common.init.init_sector_deg == 30
     mine = parse_column("alg1@t30:theta=30, sigma_tau=5")
     assert mine == Column("alg1@t30", "alg1", ("theta=30", "sigma_tau=5"))
     assert mine.spec() == "alg1@t30:theta=30,sigma_tau=5"
@@ -82,11 +83,14 @@ def test_status_reads_the_files(tmp_path: Path) -> None:
     assert not st.finished
     shown = CliRunner().invoke(app, ["protocol", "--status", str(tmp_path)])
     assert shown.exit_code == 0, shown.output
-    assert "recordings: 2 of 4" in shown.output and "units: 2 of 8" in shown.output
+    assert "recordings: 2 of 4" in shown.output
+    assert "units: 2 of 8" in shown.output
     assert "mu alg1: 0.438 over 2 run(s)" in shown.output
-    assert "2.00x real time" in shown.output and "h left on 2 cores" in shown.output
+    assert "2.00x real time" in shown.output
+    assert "h left on 2 cores" in shown.output
     missing = CliRunner().invoke(app, ["protocol", "--status", str(tmp_path / "nothing")])
-    assert missing.exit_code == 2 and "no protocol.json" in missing.output
+    assert missing.exit_code == 2
+    assert "no protocol.json" in missing.output
 
 
 pybullet = pytest.importorskip("pybullet")
@@ -105,14 +109,18 @@ def test_open_loop_protocol_reports_resumes_and_guards_its_folder(tmp_path: Path
     recordings = sorted(p.name for p in (out / "recordings").iterdir() if p.is_dir())
     assert recordings == NAMES
     text = (out / "protocol.md").read_text()
-    assert "(simulated, open loop)" in text and "an oracle robot followed the truth" in text
-    assert "4 recordings of the `paper` suite" in text and "8 tracker runs" in text
+    assert "(simulated, open loop)" in text
+    assert "an oracle robot followed the truth" in text
+    assert "4 recordings of the `paper` suite" in text
+    assert "8 tracker runs" in text
     assert "Camera renderer: tiny (4 recordings)" in text
-    assert "paper MIL sim 0.5" in text and "alg1@c 0.9" in text  # the paper's columns beside
+    assert "paper MIL sim 0.5" in text
+    assert "alg1@c 0.9" in text
     assert "mu 95% bootstrap interval" in text
     df = pd.read_parquet(out / "results.parquet")
     assert sorted(df["tracker"]) == ["alg1"] * 4 + ["alg1@c"] * 4
-    assert set(df["tracker_base"]) == {"alg1"} and set(df["loop"]) == {"open"}
+    assert set(df["tracker_base"]) == {"alg1"}
+    assert set(df["loop"]) == {"open"}
     assert (df["unit_cpu_s"] > 0).all()
     configs = {json.loads(p.read_text())["trackers"]["alg1"]["config"]["n0_columns"]
                for p in (out / "units").rglob("summary.json")}
@@ -125,7 +133,8 @@ def test_open_loop_protocol_reports_resumes_and_guards_its_folder(tmp_path: Path
     status = CliRunner().invoke(app, ["protocol", "--status", str(out)])
     assert "units: 8 of 8 (finished, report written)" in status.output, status.output
     other = CliRunner().invoke(app, [*args, "--closed-loop"])
-    assert other.exit_code == 2 and "holds another protocol (loop 'open' -> 'closed')" in \
+    assert other.exit_code == 2
+    assert "holds another protocol (loop 'open' -> 'closed')" in \
         other.output
 
 
@@ -142,9 +151,11 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     assert {j.scenario.robot.follow for j in jobs} == {"mil"}  # mil drove, not the oracle
     assert protocol_status(out).recordings_done == 4
     text = (out / "protocol.md").read_text()
-    assert "(simulated, closed loop)" in text and "drove the robot" in text
+    assert "(simulated, closed loop)" in text
+    assert "drove the robot" in text
     df = pd.read_parquet(out / "results.parquet")
-    assert list(df["tracker"]) == ["mil"] * 4 and set(df["loop"]) == {"closed"}
+    assert list(df["tracker"]) == ["mil"] * 4
+    assert set(df["loop"]) == {"closed"}
     assert df["recording_path"].map(lambda p: Path(p).parent.name == "mil").all()
     assert all(math.isfinite(v) for v in df["robot_m"])
     marks = _markers(out)

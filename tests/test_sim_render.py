@@ -42,7 +42,8 @@ def test_simulate_names_the_renderer_in_the_bag(tmp_path: Path) -> None:
 
     sc = dataclasses.replace(builtin_scenario("paper"), name="tiny_run")
     result = simulate(sc, tmp_path, duration_s=0.2, renderer="tiny")
-    assert result.renderer == "tiny" and result.images == 3
+    assert result.renderer == "tiny"
+    assert result.images == 3
     assert "replay.renderer: tiny" in (result.path / "metadata.yaml").read_text()
 
 
