@@ -93,6 +93,27 @@ def test_status_reads_the_files(tmp_path: Path) -> None:
     assert "no protocol.json" in missing.output
 
 
+def test_progress_shows_the_running_mu_on_a_terminal_only() -> None:
+    import io
+
+    from rich.console import Console
+
+    from replay.cli.protocol import protocol_progress
+    from replay.protocol import UnitDone
+
+    rows = [{"l_m": 10.0, "L_m": 20.0, "fp": 0}, {"l_m": 5.0, "L_m": 20.0, "fp": 1}]
+    for terminal in (True, False):
+        buf = io.StringIO()
+        console = Console(file=buf, force_terminal=terminal, width=200)
+        with protocol_progress(console) as (on_start, on_outcome):
+            on_start(1, 1, label="replay")
+            on_outcome(UnitDone("alg1", rows[0], True, None))  # cached: counted in mu only
+            on_outcome(UnitDone("alg1", rows[1], False, None))
+        shown = buf.getvalue()
+        assert ("mu alg1 0.44" in shown) is terminal  # 0.5 * (1 + 15/40 - 1/2) = 0.4375
+        assert ("ETA" in shown) is terminal
+
+
 pybullet = pytest.importorskip("pybullet")
 
 
