@@ -71,9 +71,9 @@ import numpy as np
 import pandas as pd
 
 from replay.annotations import load_annotations
+from replay.attribution import CAUSES
 from replay.clear_mot import KEYS as MOT_KEYS
 from replay.clear_mot import aggregate as aggregate_mot
-from replay.attribution import CAUSES
 from replay.config import ReplayConfig, ScoringConfig, from_dict
 from replay.errors import ConfigError, OutputError
 from replay.jsonable import jsonable

@@ -22,7 +22,7 @@ app = typer.Typer(
     cls=TidyGroup,
 )
 
-COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch", "train_legs")
+COMMAND_MODULES = ("info", "run", "score", "annotate", "sim", "batch", "protocol", "train_legs")
 
 
 def _version(value: bool) -> None:
