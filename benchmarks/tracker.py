@@ -178,7 +178,12 @@ def main() -> None:
     mil_steps = [timed(partial(mil_tracker.step, f))[0] for f in frames][1:]
     legs_tracker = create("legs")
     legs_tracker.reset(rig, LegsConfig())
-    legs_steps = [timed(partial(legs_tracker.step, f))[0] for f in frames][1:]
+    legs_steps, legs_cpu = [], []
+    for f in frames:
+        c0 = time.process_time()
+        legs_steps.append(timed(partial(legs_tracker.step, f))[0])
+        legs_cpu.append((time.process_time() - c0) * 1e3)
+    legs_steps, legs_cpu = legs_steps[1:], legs_cpu[1:]
 
     med = {k: statistics.median(v) if v else float("nan") for k, v in stages.items()}
     print(f"frames: {len(frames)} from {source}; alg1 states: "
@@ -192,6 +197,8 @@ def main() -> None:
     print(f"  {'mil step (LRF_img + MIL update)':40s} {statistics.median(mil_steps):8.2f}")
     legs_ms = statistics.median(legs_steps)
     print(f"  {'legs step (whole)':40s} {legs_ms:8.2f}  (target <= 3 ms)")
+    # CPU time is not inflated by waiting for a core on a busy machine, as wall time is
+    print(f"  {'legs step, CPU time (process_time)':40s} {statistics.median(legs_cpu):8.2f}")
     r_cam = own_ms / med["camera MIL update"]
     r_lrf = own_ms / med["LRF MIL update"]
     print(f"ratio alg1 own work / camera TrackerMIL update: {r_cam:.3f} (target <= 0.3)")
