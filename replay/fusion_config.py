@@ -2,9 +2,10 @@
 
 The laser and camera terms are alg1's (DESIGN 5.1, 5.2) with their own values here; the rest
 is fusion's own: the target's motion model and gate, the other people's tracks, occlusion and
-re-acquisition, and the camera's share of the decision. Every field has the default that
-``benchmarks/fusion_sweep/`` chose (its ``sweep.json`` is the provenance) or, where the sweep
-did not search it, the physical value given in its comment.
+re-acquisition, and the camera's share of the decision. theta, lambda_6, lambda_7, gate_p,
+reacquire_theta, max_coast_s and leg_merge_m are the best trial of ``benchmarks/fusion_sweep/``
+(its ``space.toml`` and ``sweep.json`` are the provenance), rounded to 4 significant digits; the
+other fields keep the physical values given in their comments.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ class FusionConfig:
     #: Candidates laid out around each person-like cluster inside the gate (radius d/4).
     K_cluster: int = 20
     #: A candidate is accepted when its rho is under theta.
-    theta: float = 40.0
+    theta: float = 43.72
     #: Under sigma_tau the match is confident: the camera tracker may restart, S may refresh.
     sigma_tau: float = 7.0
     #: n5 (wall) needs |pearson(x, f)| >= sigma_1.
@@ -61,9 +62,10 @@ class FusionConfig:
     #: Weight of n5 (wall).
     lambda_5: float = 1.0
     #: Weight of n6 (camera tracker agreement); large so the camera takes part (DESIGN 5.2).
-    lambda_6: float = 10.0
-    #: Weight of n7 (appearance mismatch); at or above theta it vetoes a candidate on its own.
-    lambda_7: float = 40.0
+    lambda_6: float = 11.39
+    #: Weight of n7 (appearance mismatch): with n7 = 1 only a laser match under theta - lambda_7
+    #: (about 12) survives, so the camera vetoes all but near-perfect laser matches.
+    lambda_7: float = 32.12
     #: n2 counts jumps of f above this many pixels.
     jump_px: int = 2
     #: n5 needs at least this many support columns.
@@ -93,8 +95,9 @@ class FusionConfig:
     isolation_m: float = 1.0
 
     # --- the target's motion model (constant velocity, odom frame)
-    #: Chi-square probability of the 2-dof motion gate: nothing outside it is accepted.
-    gate_p: float = 0.99
+    #: Chi-square probability of the 2-dof motion gate (0.9767: chi2 = 7.52); nothing outside
+    #: it is accepted.
+    gate_p: float = 0.9767
     #: Process noise: white acceleration, standard deviation (m/s^2).
     accel_std_mps2: float = 1.0
     #: Measurement noise of a laser position (m).
@@ -108,9 +111,9 @@ class FusionConfig:
 
     # --- occlusion and re-acquisition
     #: Coast on the prediction (state occluded) for up to this long (s), then lost.
-    max_coast_s: float = 2.0
+    max_coast_s: float = 2.29
     #: Re-acquisition needs the laser part of rho under this ...
-    reacquire_theta: float = 34.0
+    reacquire_theta: float = 30.59
     #: ... and, when the candidate's C_p is in view, corr(S, C_p) at least this.
     reacquire_corr: float = 0.8
 
@@ -118,7 +121,7 @@ class FusionConfig:
     #: A cluster is person-like when it spans at most this (m) ...
     person_max_width_m: float = 0.6
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
-    leg_merge_m: float = 0.8
+    leg_merge_m: float = 0.675
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.

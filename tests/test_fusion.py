@@ -66,7 +66,17 @@ def test_chi2_and_constant_velocity_prediction_by_hand() -> None:
 def test_gate_refuses_a_teleport(rig: Rig) -> None:
     crowd = Crowd(teleport_s=2.0, teleport_m=0.6, n_frames=26)
     frames = crowd_frames(crowd, rig)
-    steps = run("fusion", frames, rig)
+    tracker = create("fusion")
+    tracker.reset(rig, ReplayConfig().tracker("fusion"))
+    steps, probed = [], []
+    for f in frames:
+        steps.append(tracker.step(f))
+        if f.index == 20:  # rho over a 0.2 m grid around the teleported person
+            assert isinstance(tracker, Probing)
+            new = in_laser(f, rig, crowd.target_xy(2.0))
+            grid = [(new[0] + dx, new[1] + dy) for dx in np.arange(-0.2, 0.21, 0.02)
+                    for dy in np.arange(-0.2, 0.21, 0.02)]
+            probed = [(xy, tracker.probe(f, xy)) for xy in grid]
     err = errors(steps, frames, rig)
     assert all(e is not None and e < 0.35 for e in err[:20])  # tracking before the jump
     at = steps[20]
@@ -77,7 +87,12 @@ def test_gate_refuses_a_teleport(rig: Rig) -> None:
     new = in_laser(frames[20], rig, crowd.target_xy(2.0))
     d = np.asarray(new) - np.asarray(at.gate.center_xy_m)
     assert d @ np.linalg.inv(np.asarray(at.gate.cov)) @ d > at.gate.chi2
-    assert Rejection.GATE in at.candidates_why
+    # ... although rho alone would accept points on it: the gate, not rho, refuses them
+    passing = [xy for xy, r in probed if r is not None and r.rho < FusionConfig().theta]
+    assert passing
+    for xy in passing:
+        d = np.asarray(xy) - np.asarray(at.gate.center_xy_m)
+        assert d @ np.linalg.inv(np.asarray(at.gate.cov)) @ d > at.gate.chi2
     assert Rejection.ACCEPTED not in at.candidates_why
     # it is taken again only once the coasting gate has grown over it (and its patch matches P)
     back = next(i for i in range(21, len(steps)) if steps[i].target_xy_m is not None)

@@ -95,7 +95,7 @@ def run(
         help="Recording (bag, bag folder, .db3, .mcap). Default: the first sample in recordings/.",
         show_default=False)] = None,
     tracker: Annotated[list[str] | None, typer.Option(
-        "--tracker", "-t", help="Tracker to run (repeat for several). Default: alg1, fusion and mil.",
+        "--tracker", "-t", help="Tracker to run (repeatable). Default: alg1, fusion and mil.",
         show_default=False)] = None,
     config: Annotated[Path | None, typer.Option(
         "--config", help="TOML config file.", show_default=False)] = None,
