@@ -1,6 +1,7 @@
-"""Pure tracker cores: ``alg1`` (the paper's LRF + camera fusion) and ``mil`` (its baseline).
+"""Pure tracker cores: ``alg1`` (the paper's LRF + camera fusion), ``mil`` (its baseline) and
+``fusion`` (alg1's rho inside a motion gate, among tracked people; docs/fusion.md).
 
-Importing this package registers both by name (``create("alg1")``). Nothing here imports Rerun
+Importing this package registers them by name (``create("alg1")``). Nothing here imports Rerun
 or touches files.
 """
 
