@@ -1,7 +1,6 @@
 """Remake the viewer screenshots in docs/ from a Rerun recording (.rrd) of a replay.
 
-    python docs/screenshots.py RUN.rrd --at 23.1 --out docs/viewer.png
-    python docs/screenshots.py RUN.rrd --at 23.1 --view top --out docs/topdown.png
+    python docs/screenshots.py RUN.rrd --at 23.1 --out docs/viewer.png --top-out docs/topdown.png
 
 How it works: ``rerun --serve-web`` serves the .rrd and the web viewer, bound to 127.0.0.1 only;
 headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install replay[docs]``)
@@ -10,9 +9,8 @@ is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since
 and served with a blueprint that plays once without looping; a key press starts it, so the
 cursor stops on the last frame before the cut (see :func:`prepare`). The viewer is done when two
 captures 5 s apart match.
-``--view top`` uses a blueprint whose only view is the top-down world view, for the second
-picture. Nothing leaves the machine: Chromium runs with the
-network-free flags below and only talks to 127.0.0.1.
+``--top-out`` then maximises the top-down world view and saves the second picture. Nothing
+leaves the machine: Chromium runs with the network-free flags below and only talks to 127.0.0.1.
 
 The default .rrd comes from ``replay run recordings/03_hard_table_crossing -t alg1 -t mil``.
 """
@@ -135,17 +133,17 @@ def _rrd_tool(*args: str) -> None:
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
+def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
     """The .rrd the viewer opens: ``rrd`` up to ``at_s`` with a blueprint that follows its end.
 
     1. ``rerun rrd split`` on the ``time`` timeline keeps what was logged before ``at_s``;
     2. ``rerun rrd filter`` drops the crops and LRF_p images, which no picture shows;
-    3. ``rerun rrd merge`` adds the blueprint (the default layout, or the top-down view alone),
-       whose time panel plays once, fast and without looping: it stops on the last frame.
+    3. ``rerun rrd merge`` adds the default layout, whose time panel plays once without
+       looping: started, it stops on the last frame.
     """
     import rerun.blueprint as rrb
 
-    from replay.blueprint import TIMELINES, default_blueprint, top_down_view
+    from replay.blueprint import TIMELINES, default_blueprint
     from replay.rerun_log import APPLICATION_ID
 
     trackers = _trackers(rrd)
@@ -161,13 +159,7 @@ def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
     light = tmp / "light.rrd"
     _rrd_tool("filter", *[a for p in drop for a in ("--drop-entity", p)], "-o", str(light),
               str(first[0]))
-    if view == "top":
-        paths = ["world/path/robot", "world/path/truth", "world/path/others",
-                 *[f"world/path/{t}" for t in trackers]]
-        trails = {p: rrb.VisibleTimeRanges([_trail(tl) for tl in TIMELINES]) for p in paths}
-        views: rrb.Container | rrb.View = top_down_view(trackers, overrides=trails)
-    else:
-        views = default_blueprint(trackers).root_container  # type: ignore[assignment]
+    views = default_blueprint(trackers).root_container
     bp = rrb.Blueprint(views, rrb.BlueprintPanel(state="collapsed"),
                        rrb.SelectionPanel(state="collapsed"),
                        rrb.TimePanel(state="collapsed", timeline=TIMELINES[0], play_state="paused",
@@ -179,37 +171,52 @@ def prepare(rrd: Path, at_s: float, view: str, tmp: Path) -> Path:
     return out
 
 
-#: Playback speed of the run to the cut: 10 s of recording a second.
-PLAY_SPEED = 10.0
+#: Playback speed of the run to the cut (the web viewer plays in real time).
+PLAY_SPEED = 1.0
 
 
-def _trail(timeline: str) -> object:
-    import rerun as rr
+def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, width: int = 1440,
+          height: int = 810, load_s: float = 300.0, max_wait_s: float = 600.0) -> list[Path]:
+    """Save PNGs of the viewer showing ``rrd`` at ``at_s`` s on the ``time`` timeline.
 
-    return rr.VisibleTimeRange(timeline, start=rr.TimeRangeBoundary.infinite(),
-                               end=rr.TimeRangeBoundary.cursor_relative())
-
-
-def shoot(rrd: Path, at_s: float, out: Path, *, view: str = "default", width: int = 1600,
-          height: int = 900, min_wait_s: float = 20.0, max_wait_s: float = 600.0) -> Path:
-    """Save a PNG of the viewer showing ``rrd`` at ``at_s`` seconds on the ``time`` timeline."""
+    ``out`` is the default layout; ``top_out``, when given, the top-down view maximised (the
+    same loaded viewer, one more click).
+    """
     from playwright.sync_api import sync_playwright
 
+    written = []
     with tempfile.TemporaryDirectory() as tmp:
-        shot = prepare(rrd, at_s, view, Path(tmp))
+        shot = prepare(rrd, at_s, Path(tmp))
         with serve([shot]) as (web, grpc), sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
             try:
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
                           timeout=120_000)
-                _settle(page, min_wait_s=min_wait_s, max_wait_s=max_wait_s)  # loaded
+                _settle(page, min_wait_s=load_s, max_wait_s=max_wait_s)  # loaded
                 # Play: with loop off the cursor runs to the end of the cut and stops there.
                 page.mouse.click(FOCUS_SPOT[0] * width, FOCUS_SPOT[1] * height)
                 page.keyboard.press("Space")
-                png = _settle(page, min_wait_s=10.0, max_wait_s=max_wait_s)
+                time.sleep(at_s / PLAY_SPEED + 30.0)
+                written.append(_save(_settle(page, min_wait_s=10.0, max_wait_s=max_wait_s),
+                                     out))
+                if top_out is not None:
+                    page.mouse.move(MAXIMISE_TOP[0] * width, MAXIMISE_TOP[1] * height)
+                    time.sleep(2.0)
+                    page.mouse.click(MAXIMISE_TOP[0] * width, MAXIMISE_TOP[1] * height)
+                    page.mouse.move(FOCUS_SPOT[0] * width, 0.2 * height)
+                    written.append(_save(_settle(page, min_wait_s=10.0,
+                                                 max_wait_s=max_wait_s), top_out))
             finally:
                 browser.close()
+    return written
+
+
+#: The maximise button of the lower right pane (the top-down view), as fractions of the page.
+MAXIMISE_TOP = (0.987, 0.522)
+
+
+def _save(png: bytes, out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
     return _shrink(out)
@@ -233,19 +240,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--at", type=float, required=True,
                     help="time cursor, seconds since the first scan (the time timeline)")
     ap.add_argument("--out", type=Path, required=True, help="PNG to write")
-    ap.add_argument("--view", choices=("default", "top"), default="default",
-                    help="the default layout, or the top-down world view alone")
-    ap.add_argument("--width", type=int, default=1600)
-    ap.add_argument("--height", type=int, default=900)
+    ap.add_argument("--top-out", type=Path, default=None,
+                    help="also save the top-down world view, maximised, here")
+    ap.add_argument("--width", type=int, default=1440)
+    ap.add_argument("--height", type=int, default=810)
+    ap.add_argument("--load-s", type=float, default=300.0,
+                    help="wait at least this long for the viewer to load the recording")
     ap.add_argument("--max-wait-s", type=float, default=600.0,
                     help="give up waiting for the viewer to settle after this long")
     args = ap.parse_args(argv)
     if not args.rrd.is_file():
         print(f"{args.rrd}: no such .rrd file", file=sys.stderr)
         return 2
-    out = shoot(args.rrd, args.at, args.out, view=args.view, width=args.width,
-                height=args.height, max_wait_s=args.max_wait_s)
-    print(f"{out}: {out.stat().st_size // 1024} KB")
+    for png in shoot(args.rrd, args.at, args.out, top_out=args.top_out, width=args.width,
+                     height=args.height, load_s=args.load_s, max_wait_s=args.max_wait_s):
+        print(f"{png}: {png.stat().st_size // 1024} KB")
     return 0
 
 
