@@ -434,6 +434,7 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
                              recordings=len(made), units=len(df), loop=which, columns=cols,
                              renderers=_renderers(made))
     atomic_write_text(out / PROTOCOL_FILE, text)
+    atomic_write_text(out / REPORT_DIR / "table1.md", text)  # the report says which loop, too
     return ProtocolResult(out, which, cols, [j.path for j in made], df, out / REPORT_DIR, text,
                           sim_errors + unit_errors)
 

@@ -173,6 +173,7 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     assert protocol_status(out).recordings_done == 4
     text = (out / "protocol.md").read_text()
     assert "(simulated, closed loop)" in text
+    assert (out / "report" / "table1.md").read_text() == text
     assert "drove the robot" in text
     df = pd.read_parquet(out / "results.parquet")
     assert list(df["tracker"]) == ["mil"] * 4
