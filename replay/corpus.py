@@ -41,6 +41,11 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
       ]
     }
 
+Each run row also has ``config_sha256`` (of the tracker's config, the frames config and the
+seed the run was made with). When one tracker's runs were made with different configs, they are
+never pooled: their ``tracker`` becomes ``<tracker>@<first 8 hex of config_sha256>`` (the plain
+name kept in ``tracker_name``) and a warning names the labels.
+
 NaN is written as null. Unscored runs (no truth, no annotations) have ``scored: false`` and null
 paper values and are left out of their group's mu (counted in ``unscored``).
 """
