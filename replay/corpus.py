@@ -205,13 +205,13 @@ def resolve_runs(paths: Sequence[Path], trackers: Sequence[str], *,
             cfg = replay_cfg or ReplayConfig()
             names = list(trackers) or ["alg1", "mil"]
             folder = run_folder(p, cfg, runs_root)
-            if matching_run(folder, sha256=recording_hash(p), config_sha256=config_hash(cfg),
-                            trackers=names):
+            sha = recording_hash(p)
+            if matching_run(folder, sha256=sha, config_sha256=config_hash(cfg), trackers=names):
                 if reused is not None:
                     reused.append(folder)
                 out.append(_load_folder(folder))
                 continue
-            result = run_replay(p, names, cfg, out_dir=runs_root)
+            result = run_replay(p, names, cfg, out_dir=runs_root, recording_sha256=sha)
             out.append(_load_folder(Path(result.out_dir)))
             continue
         found = find_runs(p)
