@@ -229,8 +229,9 @@ def run_replay(
                                            cfg.seed)
         sha256 = recording_sha256 or sha256_of()
         tables = {name: run_dir / f"{name}.parquet" for name in names}
-        table_meta = parquet_metadata(run_manifest(sha256, cfg, names, start_s, end_s))
-        writers = {name: TableWriter(tables[name], table_meta) for name in names}
+        # per table, naming only its tracker: a tracker's table does not depend on the others
+        writers = {name: TableWriter(tables[name], parquet_metadata(
+            run_manifest(sha256, cfg, [name], start_s, end_s))) for name in names}
         run_meta = RunMeta(
             recording_path=path, recording_name=meta.name, recording_sha256=sha256,
             recording_format=meta.format, rig=meta.rig, config=cfg, trackers=tuple(names),

@@ -261,7 +261,7 @@ def test_replay_run_writes_an_rrd_that_matches_the_tables(tmp_path: Path) -> Non
     assert result.exit_code == 0, result.output
     out = Rrd(rrd_path)
     assert [p for p in entity_paths(TRACKERS) if f"/{p}" not in out.chunks] == []
-    table = pd.read_parquet(tmp_path / "runs" / "walk" / "alg1.parquet")
+    table = pd.read_parquet(tmp_path / "runs" / "walk.mcap" / "alg1.parquet")
     rho = table.dropna(subset=["min_rho"])
     assert [v[0] for v in out.column("/metrics/alg1/rho", ":scalars")] == pytest.approx(
         rho["min_rho"].tolist())
