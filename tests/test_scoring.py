@@ -106,7 +106,7 @@ def test_no_truth_is_unscored_not_perfect() -> None:
     assert s.source == "none"
     assert s.paper["fp"] is None
     assert s.paper["l_m"] is None
-    assert "unscored" in s.note
+    assert s.note == "no truth and no annotations"  # why; "unscored" is said by s.scored
     perfect = score_run(make_table(100), CFG).paper
     agg = mu([{**s.paper, "scored": False}, perfect])
     assert (agg["N"], agg["unscored"], agg["mu"]) == (1, 1, 1.0)
