@@ -50,9 +50,15 @@ The JSON of ``replay score --json`` (schema ``replay.score/1``)::
 
 Without odometry ``mu_basis`` is ``time``: ``l_s``/``L_s`` (and ``sum_l_s``/``sum_L_s``) replace
 the null ``l_m``/``L_m`` (replay.scoring). CLEAR MOT (replay.clear_mot) is per run in the row and
-per group in ``clear_mot``. NaN is written as null. Unscored runs (no truth, no annotations)
-have ``scored: false`` and null paper values and are left out of their group's mu (counted in
-``unscored``).
+per group in ``clear_mot``.
+
+Each run row also has ``config_sha256`` (of the tracker's config, the frames config and the
+seed the run was made with). When one tracker's runs were made with different configs, they are
+never pooled: their ``tracker`` becomes ``<tracker>@<first 8 hex of config_sha256>`` (the plain
+name kept in ``tracker_name``) and a warning names the labels.
+
+NaN is written as null. Unscored runs (no truth, no annotations) have ``scored: false`` and null
+paper values and are left out of their group's mu (counted in ``unscored``).
 """
 
 from __future__ import annotations
@@ -218,13 +224,13 @@ def resolve_runs(paths: Sequence[Path], trackers: Sequence[str], *,
             cfg = replay_cfg or ReplayConfig()
             names = list(trackers) or ["alg1", "mil"]
             folder = run_folder(p, cfg, runs_root)
-            if matching_run(folder, sha256=recording_hash(p), config_sha256=config_hash(cfg),
-                            trackers=names):
+            sha = recording_hash(p)
+            if matching_run(folder, sha256=sha, config_sha256=config_hash(cfg), trackers=names):
                 if reused is not None:
                     reused.append(folder)
                 out.append(_load_folder(folder))
                 continue
-            result = run_replay(p, names, cfg, out_dir=runs_root)
+            result = run_replay(p, names, cfg, out_dir=runs_root, recording_sha256=sha)
             out.append(_load_folder(Path(result.out_dir)))
             continue
         found = find_runs(p)
