@@ -46,7 +46,13 @@ def check_folder(run_dir: Path, recording: Path, sha256: Callable[[], str]) -> N
     """OutputError when ``run_dir`` holds the run of another recording (other path and bytes).
 
     ``sha256`` is called only when the paths differ, so the common case hashes nothing extra.
+    A run folder that would be the recording itself (``--out`` is the recording's own folder) or
+    any other file is refused too.
     """
+    if run_dir.exists() and (not run_dir.is_dir() or run_dir.resolve() == recording.resolve()):
+        what = "the recording itself" if run_dir.resolve() == recording.resolve() else "a file"
+        raise OutputError(f"is {what}, not a run folder: pass --out to choose another root for "
+                          f"the run of {recording}", path=run_dir)
     summary = read_summary(run_dir)
     if summary is None:
         return

@@ -61,7 +61,7 @@ def test_laser_only_bag_is_scored_by_time_with_mota(field_bag: Path, tmp_path: P
     assert "l/L 1.9/1.9 s (mu_basis time: no odometry)" in out
     assert "correct 100%" in out
     assert "CLEAR MOT (target and others, 0.75 m): MOTA" in out
-    summary = json.loads((tmp_path / "clicked" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "clicked.bag" / "summary.json").read_text())
     nearest = summary["trackers"]["nearest"]
     assert nearest["paper"]["mu_basis"] == "time"
     # the example tracker reports both people with stable ids: 2 objects x 20 frames, all found
@@ -73,7 +73,7 @@ def test_laser_only_bag_is_scored_by_time_with_mota(field_bag: Path, tmp_path: P
     alg1 = summary["trackers"]["alg1"]["clear_mot"]
     assert alg1["misses"] == 20
     assert alg1["mota"] == pytest.approx(1 - 20 / 40)
-    code, out = cli("score", str(tmp_path / "clicked"), "--json")
+    code, out = cli("score", str(tmp_path / "clicked.bag"), "--json")
     assert code == 0, out
     doc = json.loads(out)
     rows = {r["tracker"]: r for r in doc["runs"]}
@@ -81,10 +81,10 @@ def test_laser_only_bag_is_scored_by_time_with_mota(field_bag: Path, tmp_path: P
     assert rows["nearest"]["mu_basis"] == "time"
     assert doc["groups"]["alg1"]["all"]["clear_mot"]["misses"] == 20
     assert doc["groups"]["nearest"]["all"]["mu"] == pytest.approx(0.5 * (1 + 1.9 / 1.9 - 0))
-    code, out = cli("score", str(tmp_path / "clicked"))
+    code, out = cli("score", str(tmp_path / "clicked.bag"))
     assert code == 0
     assert "time" in out
-    code, out = cli("report", str(tmp_path / "clicked"), "--out", str(tmp_path / "rep"),
+    code, out = cli("report", str(tmp_path / "clicked.bag"), "--out", str(tmp_path / "rep"),
                     "--group-by", "scenario", "--bootstrap", "100")
     assert code == 0, out
     table = (tmp_path / "rep" / "table1.md").read_text()
@@ -102,9 +102,11 @@ def test_ros2_bag_with_tf_keeps_the_distance_basis(tmp_path: Path) -> None:
     code, out = cli("info", str(bag))
     assert code == 0
     assert "the scan's frame -> odom through the pose" in out
-    code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out", str(tmp_path))
+    code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out",
+                    str(tmp_path / "runs"))
     assert code == 0, out
-    entry = json.loads((tmp_path / "people" / "summary.json").read_text())["trackers"]["nearest"]
+    entry = json.loads((tmp_path / "runs" / "people" / "summary.json").read_text())[
+        "trackers"]["nearest"]
     assert entry["paper"]["mu_basis"] == "distance"
     # the target walks with the robot: 0.05 m per scan over 19 scans
     assert entry["paper"]["L_m"] == pytest.approx(19 * 0.05)
@@ -118,7 +120,7 @@ def test_truth_target_picks_a_topic_and_id(field_bag: Path, tmp_path: Path) -> N
     assert "target /annotated_person#9" in out
     assert "chosen with #9" in out
     code, out = cli("info", str(field_bag), "--topic", "truth_target=/scan")
-    assert code == 0
+    assert code == 2  # the scan cannot be both: no scan is left, and info says why
     assert "carries no pose or position" in out
 
 
@@ -139,9 +141,13 @@ def test_annotate_import_export(field_bag: Path, tmp_path: Path) -> None:
     assert truth["target_id"] == "3"
     assert truth["frames_with_truth"] == 20
     code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out", str(tmp_path))
+    assert code == 2  # the run folder tmp_path/copy.bag would be the recording itself
+    assert "is the recording itself" in out
+    code, out = cli("run", str(bag), "-t", SPEC, "--log-level", "off", "--out",
+                    str(tmp_path / "runs"))
     assert code == 0
     assert "FP 100%" in out
-    df = __import__("pandas").read_parquet(tmp_path / "copy" / "nearest.parquet")
+    df = __import__("pandas").read_parquet(tmp_path / "runs" / "copy.bag" / "nearest.parquet")
     assert df["truth_x_m"].iloc[0] == pytest.approx(ox + LASER_X_M)
     # export: every truth point, absolute ns; importing it again gives the same points
     out_csv = tmp_path / "out.csv"

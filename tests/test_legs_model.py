@@ -150,16 +150,15 @@ def test_train_legs_on_a_short_suite(tmp_path: Path) -> None:
     pytest.importorskip("pybullet")
     pytest.importorskip("sklearn")
     out = tmp_path / "m" / "legs.npz"
-    res = runner.invoke(app, ["train-legs", "--suite", "hard", "--duration-s", "1.0",
+    res = runner.invoke(app, ["train-legs", "--suite", "paper", "--duration-s", "1.0",
                               "--trees", "3", "--max-depth", "6", "-o", str(out)])
     assert res.exit_code == 0, res.output
     assert "held back: precision" in res.output
     model = load_model(str(out))
     recs = model.manifest["recordings"]
+    # the paper suite's trousers runs: a skirt hides the legs
     assert [r["source"] for r in recs] == [
-        f"scenario:{n}_s000" for n in ("hard_alongside", "hard_crossing", "hard_furniture",
-                                       "hard_narrow_door", "hard_near_walls", "hard_sharp_turns",
-                                       "hard_stop_and_go")]
+        f"scenario:paper_trousers_v{v}_s000" for v in ("0.5", "0.9")]
     assert all(r["frames"] == 11 and r["labels"] == "simulator" for r in recs)
     assert model.manifest["forest"]["n_estimators"] == 3
 

@@ -31,8 +31,10 @@ def test_every_real_recording_reads_and_has_info(real_dir: Path) -> None:
             n = sum(1 for _ in src.messages())
             assert n == sum(c.count for c in src.readable()), path
         result = runner.invoke(app, ["info", str(path), "--json"])
-        assert result.exit_code == 0, (path, result.output)
-        assert json.loads(result.stdout)["path"] == str(path)
+        data = json.loads(result.stdout)
+        assert data["path"] == str(path)
+        # the full report always; exit 2 when there is no scan to replay (README, --help)
+        assert result.exit_code == (0 if data["scan"] else 2), (path, result.output)
 
 
 def test_storage_files_open_bare(real_dir: Path) -> None:
@@ -101,7 +103,7 @@ def test_service_event_channels_are_skipped_once_each(real_dir: Path,
 
 def test_no_messages_bag(real_dir: Path) -> None:
     result = runner.invoke(app, ["info", str(real_dir / "rosbag_js" / "no-messages.bag")])
-    assert result.exit_code == 0
+    assert result.exit_code == 2
     assert "no scan topic" in result.stdout
 
 

@@ -272,13 +272,13 @@ def test_the_group_survives_recording_scoring_and_a_rename(tmp_path: Path,
     assert meta["walk_speed_mps"] != 0.7
     runs = tmp_path / "runs"
     run_replay(renamed, ["alg1"], ReplayConfig(), out_dir=runs, sinks=(), isolate=False)
-    summary = json.loads((runs / "field_day" / "summary.json").read_text())
+    summary = json.loads((runs / renamed.name / "summary.json").read_text())
     assert summary["recording"]["scenario"]["group"] == "crossing"
     corpus = score_corpus([runs], group_by="group")
     assert list(corpus.groups["alg1"]) == ["crossing"]
     (row,) = corpus.runs
     assert (row["recording"], row["group"], row["scenario"], row["speed"]) == (
-        "field_day", "crossing", "crossing_left_to_right", "0.7")
+        renamed.name, "crossing", "crossing_left_to_right", "0.7")
     result = CliRunner().invoke(app, ["score", str(runs), "--group-by", "group", "--json"])
     assert result.exit_code == 0, result.output
     assert list(json.loads(result.output)["groups"]["alg1"]) == ["crossing"]

@@ -53,7 +53,7 @@ def test_imported_truth_lines_up_with_real_scans(real_dir: Path, tmp_path: Path)
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "unscored" in result.output
-    first = pd.read_parquet(tmp_path / "runs" / "demo" / "nearest.parquet")
+    first = pd.read_parquet(tmp_path / "runs" / "demo.bag" / "nearest.parquet")
     est = first[np.isfinite(first["target_x_m"])]
     assert len(est) > 20
     lines = ["stamp,x,y,frame"] + [
@@ -66,9 +66,9 @@ def test_imported_truth_lines_up_with_real_scans(real_dir: Path, tmp_path: Path)
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "mu_basis time" in result.output
-    again = pd.read_parquet(tmp_path / "runs" / "demo" / "nearest.parquet").set_index("stamp_ns")
+    again = pd.read_parquet(tmp_path / "runs" / "demo.bag" / "nearest.parquet").set_index("stamp_ns")
     scored = again.loc[est["stamp_ns"]]
     assert (scored["frame_class"] == "correct").all()
     assert float(scored["error_m"].max()) < 1e-9
-    summary = json.loads((tmp_path / "runs" / "demo" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "runs" / "demo.bag" / "summary.json").read_text())
     assert summary["trackers"]["nearest"]["clear_mot"]["objects"] >= len(est)

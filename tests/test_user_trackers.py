@@ -53,11 +53,11 @@ def test_example_tracker_runs_through_the_cli(bag: Path, tmp_path: Path) -> None
     assert code == 0, out
     assert "nearest: tracking 20" in out
     assert "correct 100%" in out
-    summary = json.loads((tmp_path / "leg" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "leg.bag" / "summary.json").read_text())
     entry = summary["trackers"]["nearest"]
     assert entry["config"]["gate_m"] == 0.4
     assert entry["clear_mot"]["mota"] == 1.0
-    assert (tmp_path / "leg" / "nearest.parquet").is_file()
+    assert (tmp_path / "leg.bag" / "nearest.parquet").is_file()
 
 
 def test_example_tracker_gets_the_rerun_logging(bag: Path, tmp_path: Path) -> None:
@@ -71,7 +71,7 @@ def test_entry_point_name(bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(plugins, "_entry_points", lambda: {"nearby": SPEC})
     code, out = run(str(bag), "-t", "nearby", "--log-level", "off", "--out", str(tmp_path))
     assert code == 0, out
-    assert (tmp_path / "leg" / "nearby.parquet").is_file()
+    assert (tmp_path / "leg.bag" / "nearby.parquet").is_file()
     assert "nearby: tracking 20" in out
 
 

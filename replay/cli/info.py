@@ -57,7 +57,7 @@ def print_info(info: RecordingInfo, console: Console) -> None:
     if info.problems:
         console.print("[bold yellow]problems[/bold yellow]")
         for p in info.problems:
-            console.print(f"  - {p}", markup=False, highlight=False)
+            console.print(f"  - {p}", markup=False, highlight=False, soft_wrap=True)
     else:
         console.print("[green]no problems found[/green]")
 

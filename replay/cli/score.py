@@ -150,10 +150,14 @@ def score(
         return
     console = Console(soft_wrap=True)
     table = Table(show_edge=False, pad_edge=False)
+    group_rows = _groups_rows(corpus)
+    # labels such as mil@<hash8> are never cut: other columns give way on a narrow terminal
+    label_w = max([len(str(r["tracker"])) for r in group_rows] + [len("tracker")])
     for col in ("tracker", "group", "N", "N_f", "sum l m", "sum L m", "mu", "unscored", "basis",
                 "MOTA"):
-        table.add_column(col, justify="left" if col in ("tracker", "group") else "right")
-    for r in _groups_rows(corpus):
+        table.add_column(col, justify="left" if col in ("tracker", "group") else "right",
+                         no_wrap=col == "tracker", min_width=label_w if col == "tracker" else None)
+    for r in group_rows:
         sums = ((_num(r["sum_l_m"], "{:.1f}"), _num(r["sum_L_m"], "{:.1f}"))
                 if r.get("mu_basis") != "time" else
                 (_num(r.get("sum_l_s"), "{:.1f} s"), _num(r.get("sum_L_s"), "{:.1f} s")))
