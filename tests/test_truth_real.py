@@ -66,7 +66,8 @@ def test_imported_truth_lines_up_with_real_scans(real_dir: Path, tmp_path: Path)
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "mu_basis time" in result.output
-    again = pd.read_parquet(tmp_path / "runs" / "demo.bag" / "nearest.parquet").set_index("stamp_ns")
+    again = pd.read_parquet(tmp_path / "runs" / "demo.bag" / "nearest.parquet")
+    again = again.set_index("stamp_ns")
     scored = again.loc[est["stamp_ns"]]
     assert (scored["frame_class"] == "correct").all()
     assert float(scored["error_m"].max()) < 1e-9
