@@ -9,33 +9,19 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 from typer.testing import CliRunner
+from user_tracker_env import examples_importable  # noqa: F401  (autouse: examples on sys.path)
 
-import replay.config as config_mod
-import replay.plugins as plugins
-import replay.trackers.base as base
 from replay.cli import app
 from replay.info import recording_info
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DEMO = Path("leg_tracker") / "demo_stationary_simple_environment.bag"
 
 
-@pytest.fixture(autouse=True)
-def examples_importable(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    monkeypatch.syspath_prepend(str(EXAMPLES))
-    saved = (dict(base._REGISTRY), dict(config_mod.TRACKER_CONFIGS), dict(plugins._SPECS))
-    yield
-    for live, old in zip((base._REGISTRY, config_mod.TRACKER_CONFIGS, plugins._SPECS), saved,
-                         strict=True):
-        live.clear()
-        live.update(old)  # type: ignore[attr-defined]
 
 
 def test_real_recording_without_person_topics(real_dir: Path) -> None:

@@ -7,33 +7,20 @@ process, like the built-ins.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from truth_bags import TruthBag, write_truth_bag
 from typer.testing import CliRunner
+from user_tracker_env import examples_importable  # noqa: F401  (autouse: examples on sys.path)
 
-import replay.config as config_mod
 import replay.plugins as plugins
-import replay.trackers.base as base
 from replay.cli import app
 from replay.writers import BagFormat
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SPEC = "nearest_tracker:NearestObject"
 
 
-@pytest.fixture(autouse=True)
-def examples_importable(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """The examples folder on sys.path; the registries restored after each test."""
-    monkeypatch.syspath_prepend(str(EXAMPLES))
-    saved = (dict(base._REGISTRY), dict(config_mod.TRACKER_CONFIGS), dict(plugins._SPECS))
-    yield
-    for live, old in zip((base._REGISTRY, config_mod.TRACKER_CONFIGS, plugins._SPECS), saved,
-                         strict=True):
-        live.clear()
-        live.update(old)  # type: ignore[attr-defined]
 
 
 @pytest.fixture(scope="module")
