@@ -28,6 +28,7 @@ import concurrent.futures as cf
 import hashlib
 import math
 import multiprocessing
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -94,8 +95,13 @@ def simulate_case(scenario: Any, out_dir: Path, duration_s: float | None,
                   fingerprint: str) -> tuple[str, float]:
     """Simulate one case in this fresh process; its path and the wall seconds it took."""
     from replay.atomic import atomic_write_text
-    from replay.sim.record import simulate
+    from replay.sim.record import output_path, simulate
 
+    stale = output_path(scenario, out_dir)  # made by other code or settings: made again
+    if stale.is_dir():
+        shutil.rmtree(stale)
+    elif stale.exists():
+        stale.unlink()
     t0 = time.perf_counter()
     result = simulate(scenario, out_dir, duration_s=duration_s)
     atomic_write_text(_marker(result.path), fingerprint)
