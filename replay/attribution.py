@@ -80,7 +80,8 @@ class Episode:
         flick = f", {self.merged} flickers merged" if self.merged > 1 else ""
         detail = f" ({self.detail})" if self.detail else ""
         who = f"{tracker} " if tracker else ""
-        return (f"{who}{what} for {self.duration_s:.1f} s ({self.frames} frames{flick}): "
+        frames = f"{self.frames} frame" + ("" if self.frames == 1 else "s")
+        return (f"{who}{what} for {self.duration_s:.1f} s ({frames}{flick}): "
                 f"cause {self.cause}{detail}")
 
 

@@ -219,7 +219,7 @@ def test_events_hold_init_fp_and_annotation(rrd: Rrd) -> None:
     texts = [t[0] for t in rrd.values("/events/alg1", ":text") if t]
     joined = "\n".join(texts)
     assert "alg1 init" in joined
-    assert ("alg1 false positive for 0.1 s (1 frames): cause scoring (n0 +9.1, camera +0.4)"
+    assert ("alg1 false positive for 0.1 s (1 frame): cause scoring (n0 +9.1, camera +0.4)"
             in joined)
     assert "alg1 reacquired the target after a false positive of 0.1 s" in joined
     assert "annotation false_positive: jumped onto the table leg" in joined
