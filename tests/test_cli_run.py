@@ -110,3 +110,13 @@ def test_no_sample_is_a_clear_error(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     code, out = invoke("--out", str(tmp_path), "--log-level", "off")
     assert code == 2
     assert "no sample recording found" in out
+
+
+def test_summary_line_counts_states_only_some_trackers_have() -> None:
+    from replay.cli.run import summary_lines
+
+    summary = {"recording": {"path": "r", "frames": 8, "format": "mcap", "duration_s": 1.0},
+               "trackers": {"fusion": {"states": {"tracking": 5, "occluded": 3},
+                                       "scored": False, "note": "no truth and no annotations"}}}
+    line = next(ln for ln in summary_lines(summary) if ln.startswith("fusion:"))
+    assert line == "fusion: tracking 5, searching 0, lost 0, init 0, occluded 3"

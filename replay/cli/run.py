@@ -34,6 +34,7 @@ from replay.config import load_config
 from replay.errors import ConfigError
 
 DEFAULT_TRACKERS = ("alg1", "fusion", "mil")
+#: The states every summary line counts; ``occluded`` only where a tracker reports it (fusion).
 STATES = ("tracking", "searching", "lost", "init")
 
 
@@ -117,7 +118,8 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
              f"{rec['duration_s']:.1f} s recorded)"]
     for name, entry in summary["trackers"].items():
         st = entry.get("states", {})
-        lines.append(f"{name}: " + ", ".join(f"{k} {st.get(k, 0)}" for k in STATES))
+        shown = [*STATES, *sorted(k for k in st if k not in STATES and st[k])]
+        lines.append(f"{name}: " + ", ".join(f"{k} {st.get(k, 0)}" for k in shown))
         if not entry.get("scored"):
             lines.append(f"  {unscored_text(entry.get('note'))}")
             continue
