@@ -129,8 +129,9 @@ def inspect_step(tracker: Any, frame: Frame, step: TrackStep, rig: Rig,
         return step
     lrf = getattr(config, "lrf", None)
     truth = truth_in_laser(frame, rig)
-    chosen = chosen_point(step, lrf) if step.chosen_terms is None else None
-    ups = runner_up_points(step, chosen_point(step, lrf), lrf)
+    best = chosen_point(step, lrf)
+    chosen = best if step.chosen_terms is None else None
+    ups = runner_up_points(step, best, lrf)
     parts: list[FloatArray] = []
     if truth is not None:
         parts.append(near_points(truth, TRUTH_RADIUS_M, TRUTH_POINTS))

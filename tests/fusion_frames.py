@@ -12,7 +12,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from person_frames import BEAMS, FOV_RAD, NS, RANGE_MAX_M, T0_NS, ranges_m
+from person_frames import (
+    BEAM_INC_RAD,
+    BEAMS,
+    FOV_RAD,
+    NS,
+    RANGE_MAX_M,
+    T0_NS,
+    ranges_m,
+    scan_angles,
+)
 from synth import Walker
 
 from replay.rig import Rig
@@ -54,8 +63,7 @@ def legs(w: Walker, xy: tuple[float, float], t_s: float) -> np.ndarray:
 def crowd_frames(crowd: Crowd, rig: Rig) -> list[Frame]:
     """The crowd's frames (no images): scan, odom pose (or none) and truth (target, others)."""
     rng = np.random.default_rng(crowd.seed)
-    inc = FOV_RAD / (BEAMS - 1)
-    beam_angles = -FOV_RAD / 2 + inc * np.arange(BEAMS)
+    beam_angles = scan_angles()
     laser_x = float(rig.laser_in_base.translation[0])
     frames = []
     for i in range(crowd.n_frames):
@@ -69,7 +77,7 @@ def crowd_frames(crowd: Crowd, rig: Rig) -> list[Frame]:
         origin = np.array([pose.x_m + laser_x, pose.y_m])
         r = ranges_m(origin, beam_angles, all_legs, crowd.wall_x_m)
         r = r + rng.normal(0.0, crowd.noise_m, BEAMS)
-        scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, inc, 0.02, RANGE_MAX_M, r)
+        scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, BEAM_INC_RAD, 0.02, RANGE_MAX_M, r)
         others = np.array([w.xy(t) for w in crowd.others]).reshape(-1, 2)
         frames.append(Frame(i, stamp, stamp, scan, None,
                             pose if crowd.odometry else None, Truth(target, others)))

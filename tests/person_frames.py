@@ -89,13 +89,20 @@ def draw_person(rig: Rig, base_xy: tuple[float, float]) -> np.ndarray:
     return img
 
 
+BEAM_INC_RAD = FOV_RAD / (BEAMS - 1)
+
+
+def scan_angles() -> np.ndarray:
+    """The BEAMS beam angles over FOV_RAD, first beam at -FOV_RAD / 2 (the Hokuyo's layout)."""
+    return -FOV_RAD / 2 + BEAM_INC_RAD * np.arange(BEAMS)
+
+
 def make_frames(scene: Scene | None = None, rig: Rig | None = None) -> list[Frame]:
     """The scene's frames: scan (683 beams over 240 deg), bgr8 image, odom pose and truth."""
     scene = scene or Scene()
     rig = rig or load_profile("tiago-webcam")
     rng = np.random.default_rng(scene.seed)
-    inc = FOV_RAD / (BEAMS - 1)
-    beam_angles = -FOV_RAD / 2 + inc * np.arange(BEAMS)
+    beam_angles = scan_angles()
     laser_x = float(rig.laser_in_base.translation[0])
     frames = []
     for i in range(scene.n_frames):
@@ -105,7 +112,7 @@ def make_frames(scene: Scene | None = None, rig: Rig | None = None) -> list[Fram
         origin = np.array([pose.x_m + laser_x, pose.y_m])
         r = ranges_m(origin, beam_angles, scene.legs_xy(t), scene.wall_x_m)
         r = r + rng.normal(0.0, scene.noise_m, BEAMS)
-        scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, inc, 0.02, RANGE_MAX_M, r)
+        scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, BEAM_INC_RAD, 0.02, RANGE_MAX_M, r)
         image = None
         if scene.images:
             base = pose.from_odom(np.array([scene.person_xy(t)]))[0]
