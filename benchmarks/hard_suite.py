@@ -11,7 +11,7 @@ the paper suite the same way (its groups are then its speed x clothing combinati
 
     python benchmarks/hard_suite.py [--runs 3] [--seed 0] [--duration-s S] [--out DIR]
         [--trackers alg1,alg1-common30,mil-30,fusion,legs] [--groups a,b] [--workers N]
-        [--by group|scenario] [--suite hard|paper]
+        [--by group|scenario] [--suite hard|paper] [--causes]
 
 Tracker specs: ``alg1`` (paper defaults), ``alg1-common30`` (the README's variant: n0 over
 common columns, 30 deg initial sector), ``mil`` (defaults), ``mil-30`` (30 deg sector, as the
@@ -139,6 +139,11 @@ def simulate_suite(out_dir: Path, scenarios: list[Any], duration_s: float | None
 # --------------------------------------------------------------------------- replay
 
 
+def config_key(overrides: Sequence[str]) -> str:
+    """The folder under ``OUT/replay`` of the units run with ``overrides``."""
+    return hashlib.sha256("|".join(sorted(overrides)).encode()).hexdigest()[:10]
+
+
 def replay_all(recordings: list[Path], specs: list[Spec], out: Path,
                workers: int) -> tuple[Any, int, float]:
     """Results rows of every (recording, spec), labelled; (frame, units computed, wall s)."""
@@ -155,7 +160,7 @@ def replay_all(recordings: list[Path], specs: list[Spec], out: Path,
     executor = LocalExecutor(workers)
     for overrides, group in by_config.items():
         cfg = apply_overrides(ReplayConfig(), overrides)
-        key = hashlib.sha256("|".join(sorted(overrides)).encode()).hexdigest()[:10]
+        key = config_key(overrides)
         t0 = time.perf_counter()
         done = run_batch(hashed, sorted({s.tracker for s in group}), cfg,
                          out_dir=out / "replay" / key, executor=executor, report=False)
@@ -217,6 +222,42 @@ def markdown(df: Any, labels: list[str], by: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def scored_runs(out: Path, specs: Sequence[Spec]) -> list[dict[str, Any]]:
+    """Every unit of ``replay_all`` scored as ``replay score`` scores it (episodes with their
+    causes, CLEAR MOT), one dict per (recording, spec) with its ``label``."""
+    from replay.corpus import score_corpus
+
+    runs: list[dict[str, Any]] = []
+    for s in specs:
+        corpus = score_corpus([out / "replay" / config_key(s.overrides)], [s.tracker],
+                              group_by="group")
+        runs += [{**r, "label": s.label} for r in corpus.runs]
+    return runs
+
+
+def causes_markdown(runs: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+    """False-positive and lost episodes per tracker and cause (replay.attribution), with the
+    most common cause per group."""
+    from replay.attribution import CAUSES
+
+    head = ["tracker", "kind", "episodes", *CAUSES, "most common cause per group"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label in labels:
+        mine = [r for r in runs if r["label"] == label]
+        for kind, key in (("false positive", "fp"), ("lost", "lost")):
+            counts = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine) for c in CAUSES]
+            groups = []
+            for g in sorted({str(r.get("group")) for r in mine}):
+                per = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine if str(r.get("group")) == g)
+                       for c in CAUSES]
+                if sum(per):
+                    best = max(range(len(CAUSES)), key=lambda i: (per[i], -i))
+                    groups.append(f"{g} {CAUSES[best]} {per[best]}/{sum(per)}")
+            lines.append(f"| {label} | {kind} | {sum(counts)} | "
+                         + " | ".join(str(n) for n in counts) + f" | {'; '.join(groups) or '-'} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import os
 
@@ -231,6 +272,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--by", choices=("group", "scenario"), default="group")
     ap.add_argument("--suite", choices=("hard", "paper"), default="hard")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--causes", action="store_true", help="also print the failure causes "
+                    "(replay.attribution) per tracker, from `replay score` of every unit")
     args = ap.parse_args(argv)
 
     from replay.atomic import atomic_write_text
@@ -262,6 +305,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = (f"{args.suite.capitalize()} suite: {len(recordings)} recordings in {groups} groups, "
             "trackers "
             f"{', '.join(s.label for s in specs)}; `{cmd.strip()}`\n\n{table}")
+    if args.causes:
+        runs = scored_runs(out, specs)
+        text += "\nEpisodes by cause:\n\n" + causes_markdown(runs, [s.label for s in specs])
     atomic_write_text(out / "hard_suite.md", text)
     print(text)
     if sim_wall:

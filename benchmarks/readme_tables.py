@@ -10,6 +10,9 @@ Each table is a function below and sits in README.md between ``<!-- table:NAME -
 * ``variants``: shares of frames correct / false positive / lost of alg1's variants and mil on
   ten 30 s simulator runs (paper suite, 2 seeds, and two hard cases), one fresh process per
   (recording, variant), through ``benchmarks/alg1_variants.py``.
+* ``hard``: every tracker on the hard suite (one seed per case, cut to 16 s), % correct / false
+  positive / lost and mu per group, through ``benchmarks/hard_suite.py``.
+* ``causes``: the same runs' false-positive and lost episodes per cause (``replay.attribution``).
 * ``protocol``: the reduced protocol (``replay protocol --runs 2 --duration-s 30``) and the same
   recordings replayed with the variant (``replay batch ... --set ...``), beside the paper's
   Table 1.
@@ -151,7 +154,68 @@ def protocol(work: Path) -> str:
     return "\n".join(lines).replace("|  |", "| |")
 
 
-TABLES: dict[str, Callable[[Path], str]] = {"variants": variants, "protocol": protocol}
+#: The hard suite's columns: hard_suite.py spec -> README title.
+HARD_SPECS = {"alg1": "alg1", "alg1-common30": "alg1 variant", "mil-30": "mil (30 deg)",
+              "fusion": "fusion", "legs": "legs"}
+HARD_DURATION_S = 16.0
+
+
+def _hard_suite(work: Path) -> tuple[Any, Any, list[Any]]:
+    """The hard suite, one seed per case cut to 16 s, replayed by every spec of HARD_SPECS:
+    (the hard_suite module, its results rows, the specs)."""
+    import os
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import hard_suite as hs
+
+    from replay.sim.suites import suite
+    from replay.trackers import names
+
+    out = work / "hard_suite"
+    specs = hs.parse_specs(",".join(HARD_SPECS), names())
+    workers = os.cpu_count() or 1
+    recordings, _, _ = hs.simulate_suite(out / "recordings", list(suite("hard", runs=1, seed=0)),
+                                         HARD_DURATION_S, workers)
+    df, _, _ = hs.replay_all(recordings, specs, out, workers)
+    return hs, df, specs
+
+
+def hard(work: Path) -> str:
+    """Every tracker on the hard suite: % correct / FP / lost and mu per group."""
+    hs, df, specs = _hard_suite(work)
+    lines = ["| group | runs | " + " | ".join(HARD_SPECS[s.label] for s in specs) + " |",
+             "|---" * (len(specs) + 2) + "|"]
+    groups = sorted(df["group"].astype(str).unique())
+    for g in [*groups, "all"]:
+        part = df if g == "all" else df[df["group"].astype(str) == g]
+        cells = [f"**{g}**" if g == "all" else g, str(part["recording"].nunique())]
+        for s in specs:
+            r = hs.summarise(part[part["label"] == s.label])
+            cells.append(f"{r['correct']:.0f} / {r['false_positive']:.0f} / {r['lost']:.0f}, "
+                         f"{r['mu']:.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def causes(work: Path) -> str:
+    """False-positive and lost episodes of the hard suite per tracker and cause."""
+    from replay.attribution import CAUSES
+
+    hs, _, specs = _hard_suite(work)
+    runs = hs.scored_runs(work / "hard_suite", specs)
+    lines = ["| tracker | kind | episodes | " + " | ".join(CAUSES) + " |",
+             "|---" * (len(CAUSES) + 3) + "|"]
+    for s in specs:
+        mine = [r for r in runs if r["label"] == s.label]
+        for kind, key in (("false positive", "fp"), ("lost", "lost")):
+            n = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine) for c in CAUSES]
+            lines.append(f"| {HARD_SPECS[s.label]} | {kind} | {sum(n)} | "
+                         + " | ".join(map(str, n)) + " |")
+    return "\n".join(lines)
+
+
+TABLES: dict[str, Callable[[Path], str]] = {"variants": variants, "protocol": protocol,
+                                            "hard": hard, "causes": causes}
 
 
 # --------------------------------------------------------------------------- README blocks

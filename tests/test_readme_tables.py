@@ -43,3 +43,25 @@ def test_diff_and_write_through_main(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert rt.main(["--write", "--readme", str(readme)]) == 0
     assert "| 3 |" in readme.read_text()
     assert rt.main(["--diff", "--readme", str(readme)]) == 0
+
+
+def test_causes_table_sums_episodes_per_tracker_and_names_each_groups_main_cause() -> None:
+    import hard_suite as hs
+
+    runs = [  # two runs of one tracker in two groups, one of another tracker
+        {"label": "a", "group": "g1", "fp_scoring": 2, "fp_gate": 1, "lost_search": 1},
+        {"label": "a", "group": "g2", "fp_gate": 3, "lost_search": None},
+        {"label": "b", "group": "g1", "lost_init": 4},
+    ]
+    lines = hs.causes_markdown(runs, ["a", "b"]).splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = {(r[0], r[1]): r for r in ([c.strip() for c in line.strip("|").split("|")]
+                                      for line in lines[2:])}
+    fp_a = dict(zip(head, rows[("a", "false positive")], strict=True))
+    assert fp_a["episodes"] == "6"  # 2 + 1 + 3
+    assert (fp_a["scoring"], fp_a["gate"], fp_a["search"]) == ("2", "4", "0")
+    assert fp_a["most common cause per group"] == "g1 scoring 2/3; g2 gate 3/3"
+    lost_b = dict(zip(head, rows[("b", "lost")], strict=True))
+    assert (lost_b["episodes"], lost_b["init"]) == ("4", "4")
+    assert dict(zip(head, rows[("b", "false positive")], strict=True))[
+        "most common cause per group"] == "-"
