@@ -555,10 +555,24 @@ def _numeric(v: Any) -> bool:
     return v is None or (isinstance(v, int | float) and not isinstance(v, bool))
 
 
-def write_results(df: Any, path: Path) -> Path:
-    """Write the results table atomically."""
+def write_results(df: Any, path: Path, cfg: ReplayConfig | None = None,
+                  recordings: Mapping[str, str] | None = None) -> Path:
+    """Write the results table atomically, with the batch's manifest (config, version, seed and
+    every recording's hash, ``{name: sha256}``) as its key-value metadata, as every table replay
+    writes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from replay.manifest import manifest, parquet_metadata
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if cfg is not None:
+        man = manifest(recording_sha256=None, config=cfg, seed=cfg.seed)
+        man["recordings"] = dict(sorted((recordings or {}).items()))
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                               **parquet_metadata(man)})
     with atomic_path(path, suffix=".parquet") as tmp:
-        df.to_parquet(tmp, index=False)
+        pq.write_table(table, tmp)
     return path
 
 
@@ -626,7 +640,8 @@ def run_batch(paths: Sequence[str | Path] | Sequence[Recording], trackers: Seque
         if own:
             ex.close()
     df = results_frame(outcomes, out)
-    results_path = write_results(df, out / RESULTS_FILE)
+    results_path = write_results(df, out / RESULTS_FILE, cfg,
+                                 {r.name: r.sha256 for r in recordings})
     report_dir = None
     if report and len(df):
         report_dir = out / "report"

@@ -428,7 +428,7 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
         raise ReplayError(f"no unit finished; first error: {unit_errors[0]}", path=out)
     df = df.rename(columns={"tracker": "tracker_base"})
     df.insert(df.columns.get_loc("tracker_base"), "tracker", df.pop("label"))
-    write_results(df, out / RESULTS_FILE)
+    write_results(df, out / RESULTS_FILE, cfg, {u.name: u.recording_sha256 for u in units})
     report = protocol_report(df, out, out / REPORT_DIR, cols)
     text = protocol_markdown(report.markdown(), runs=runs, duration_s=duration_s, seed=seed,
                              recordings=len(made), units=len(df), loop=which, columns=cols,

@@ -365,7 +365,8 @@ def run_sweep(paths: Sequence[str | Path], space: str | Path, base: ReplayConfig
     summary_path = out / SWEEP_FILE
     atomic_write_text(summary_path, json.dumps(summary, indent=2, default=str))
     if outcomes_best:
-        write_results(results_frame(outcomes_best, out), out / "holdout_results.parquet")
+        write_results(results_frame(outcomes_best, out), out / "holdout_results.parquet",
+                      best_cfg, {r.name: r.sha256 for r in held})
     return SweepResult(out, best_params, best_cfg, search_value, holdout_value, holdout_default,
                        len(study.trials), objective, best_path, plot_path, summary_path)
 

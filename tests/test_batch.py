@@ -122,6 +122,19 @@ def test_one_batch_row_per_unit_with_paper_fields(one_worker, corpus: list[Path]
         assert (one_worker.out_dir / unit_dir / UNIT_MARKER).is_file()
 
 
+def test_results_table_carries_the_batch_manifest(one_worker, corpus: list[Path]) -> None:
+    from replay.config import config_hash
+    from replay.manifest import read_parquet_manifest, recording_hash
+
+    man = read_parquet_manifest(one_worker.results_path)
+    assert man is not None
+    assert man["config_sha256"] == config_hash(ReplayConfig())
+    assert man["seed"] == ReplayConfig().seed
+    assert sorted(man["recordings"].values()) == sorted(recording_hash(p) for p in corpus)
+    assert man["dependencies"]["opencv"]
+    assert man["dependencies"]["numpy"]
+
+
 def test_two_workers_give_results_identical_to_one(one_worker, corpus: list[Path],
                                                    tmp_path: Path) -> None:
     two = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=tmp_path,
