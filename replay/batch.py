@@ -32,6 +32,7 @@ import multiprocessing
 import os
 import shutil
 import traceback
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -147,7 +148,15 @@ def hash_recordings(paths: Sequence[Path], cache_file: Path | None = None) -> li
         out.append(Recording(p, recording_name(p), sha))
     if cache_file is not None and changed:
         atomic_write_text(cache_file, json.dumps(cache, indent=1, sort_keys=True))
-    return out
+    return unique_names(out)
+
+
+def unique_names(recordings: Sequence[Recording]) -> list[Recording]:
+    """Recordings whose names would collide (``x.bag`` and ``x.mcap`` are both ``x``) keep their
+    file names instead, as their run folders do, so every row of the results says which it is."""
+    seen = Counter(r.name for r in recordings)
+    return [dataclasses.replace(r, name=r.path.name) if seen[r.name] > 1 else r
+            for r in recordings]
 
 
 def recording_name(path: Path) -> str:

@@ -79,6 +79,13 @@ def test_hash_cache_reuses_unchanged_recordings(tmp_path: Path) -> None:
     assert hash_recordings([rec], cache)[0].sha256 not in ("cached", first.sha256)
 
 
+def test_recordings_of_one_stem_keep_their_file_names(tmp_path: Path) -> None:
+    for name in ("x.bag", "x.mcap", "y.mcap"):
+        (tmp_path / name).write_bytes(name.encode())
+    recs = hash_recordings([tmp_path / "x.bag", tmp_path / "x.mcap", tmp_path / "y.mcap"], None)
+    assert [r.name for r in recs] == ["x.bag", "x.mcap", "y"]
+
+
 def test_unit_key_follows_tracker_config_scoring_and_recording() -> None:
     cfg = ReplayConfig()
     key = unit_key("abc", "alg1", cfg)
