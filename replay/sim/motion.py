@@ -334,11 +334,12 @@ def follow(target: Walk, robot: Robot, duration_s: float, *, dt_s: float = 0.005
     f = Follower(robot, robot_start(target.route, robot))
     n = math.ceil(duration_s / dt_s) + 2
     xs, ys, yaws, vs, ws = (np.empty(n) for _ in range(5))
-    for i in range(n):
+    times = [i * dt_s for i in range(n)]
+    # the truth at every step in one call: np.interp gives each element what a scalar call does
+    truth = target.route.at(target.s_at(np.array(times))).tolist()
+    for i, (t, xy) in enumerate(zip(times, truth, strict=True)):
         xs[i], ys[i], yaws[i], vs[i], ws[i] = f.x, f.y, f.yaw, f.v, f.w
-        t = i * dt_s
-        xy = target.route.at(float(target.s_at(t)))
-        f.see(t, (float(xy[0]), float(xy[1])))
+        f.see(t, (xy[0], xy[1]))
         f.step(t, dt_s)
     return RobotTrack(dt_s, xs, ys, yaws, vs, ws)
 

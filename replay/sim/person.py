@@ -95,6 +95,7 @@ class SimPerson:
                 "humanoid/humanoid.urdf", HIDDEN_XYZ, useFixedBase=True,
                 globalScaling=person.height_m * SCALING_PER_M,
                 flags=p.URDF_MAINTAIN_LINK_ORDER, physicsClientId=self.cid))
+        world.render.moving(self.body)
         self.stride_m = cycle.stride_m * self.body_scale
         colors = person.colors
         skirt = person.clothing is Clothing.SKIRT
@@ -112,9 +113,9 @@ class SimPerson:
                                               physicsClientId=self.cid)
             verts, idx = _skirt_mesh(self.person.height_m / 1.7)
             col = p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=self.cid)
-            vis = world.render.mesh(verts, idx, None, colors.bottom)
-            self.skirt = int(p.createMultiBody(1.0, col, vis, HIDDEN_XYZ,
-                                               physicsClientId=self.cid))
+            self.skirt = world.render.mesh_body(verts, idx, None, colors.bottom, HIDDEN_XYZ,
+                                                collision=col, mass=1.0)
+            world.render.moving(self.skirt)
         self._upright = p.getQuaternionFromEuler((math.pi / 2, 0.0, 0.0))
         self._swing: dict[float, tuple[tuple[int, ...], tuple[int, ...]]] = {}
         self.feet_together = self._feet_together()

@@ -41,6 +41,7 @@ from replay.errors import ScenarioError
 
 #: Environment variable caching the EGL probe ("1" works, "0" does not) for child processes.
 EGL_PROBE_ENV = "REPLAY_EGL_OK"
+GL_PROBE_ENV = "REPLAY_GL_OK"
 PROBE_TIMEOUT_S = 60.0
 #: TinyRenderer lighting (EGL uses the plugin's own light; the test keeps them comparable).
 TINY_LIGHT = {"lightDirection": (0.4, -0.3, 1.0), "lightAmbientCoeff": 0.55,
@@ -48,9 +49,11 @@ TINY_LIGHT = {"lightDirection": (0.4, -0.3, 1.0), "lightAmbientCoeff": 0.55,
 
 
 class Renderer(enum.StrEnum):
-    """Which renderer draws the camera: ``auto`` picks EGL where it works, else TinyRenderer."""
+    """Which renderer draws the camera: ``auto`` picks ``gl`` (replay.sim.glscene) where it
+    works, else PyBullet's EGL plugin, else its TinyRenderer."""
 
     AUTO = "auto"
+    GL = "gl"
     EGL = "egl"
     TINY = "tiny"
 
@@ -62,53 +65,77 @@ def _egl_plugin_file() -> str | None:
     return spec.origin if spec is not None else None
 
 
-def _probe() -> None:
-    """Child-process body of :func:`egl_available`: load the plugin, draw one small frame."""
+def _probe(which: str = "egl") -> None:
+    """Child-process body of :func:`egl_available` and :func:`gl_available`: set the renderer
+    up on a fresh client and draw one small frame of one triangle."""
     from replay.sim.world import import_pybullet
 
     p = import_pybullet()
     cid = p.connect(p.DIRECT)
-    backend = RenderBackend.attach(Renderer.EGL, p, cid)
-    vis = backend.mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [0, 1, 2], None, (1, 0, 0, 1))
-    p.createMultiBody(0, -1, vis, (0, 0, 1), physicsClientId=cid)
+    backend = RenderBackend.attach(Renderer(which), p, cid)
+    backend.mesh_body([[-1, -1, 0], [1, -1, 0], [0, 1, 0]], [0, 1, 2], None, (1, 0, 0, 1),
+                      (0, 0, 1))
     view = p.computeViewMatrix((0, 0, 3), (0, 0, 0), (0, 1, 0))
     proj = p.computeProjectionMatrixFOV(60, 1.0, 0.05, 10)
     img = backend.image(8, 8, view, proj)
     backend.close()
     p.disconnect(physicsClientId=cid)
-    print("egl-ok" if img.shape == (8, 8, 3) and int(img.max()) > 0 else "egl-blank")
+    red = img.shape == (8, 8, 3) and int(img[4, 4, 2]) > 100 and int(img[4, 4, 0]) < 100
+    print(f"{which}-ok" if red else f"{which}-blank")
 
 
-def egl_available(*, refresh: bool = False) -> bool:
-    """Whether the EGL plugin loads and draws here, asked once in a child process."""
-    cached = os.environ.get(EGL_PROBE_ENV)
+def _available(which: Renderer, env_name: str, present: bool, refresh: bool) -> bool:
+    """Whether ``which`` sets up and draws here, asked once in a child process (loading an EGL
+    driver that is missing may end the process); the answer is kept in ``env_name``."""
+    cached = os.environ.get(env_name)
     if cached in ("0", "1") and not refresh:
         return cached == "1"
     ok = False
-    if _egl_plugin_file() is not None:
+    if present:
         env = dict(os.environ)
         env.setdefault("LP_NUM_THREADS", "1")
         try:
             done = subprocess.run(
-                [sys.executable, "-c", "from replay.sim.render import _probe; _probe()"],
+                [sys.executable, "-c",
+                 f"from replay.sim.render import _probe; _probe({which.value!r})"],
                 capture_output=True, text=True, timeout=PROBE_TIMEOUT_S, env=env,
                 cwd=os.getcwd())
-            ok = done.returncode == 0 and "egl-ok" in done.stdout
+            ok = done.returncode == 0 and f"{which.value}-ok" in done.stdout
         except (OSError, subprocess.SubprocessError):
             ok = False
-    os.environ[EGL_PROBE_ENV] = "1" if ok else "0"
+    os.environ[env_name] = "1" if ok else "0"
     return ok
 
 
+def egl_available(*, refresh: bool = False) -> bool:
+    """Whether PyBullet's EGL plugin loads and draws here."""
+    return _available(Renderer.EGL, EGL_PROBE_ENV, _egl_plugin_file() is not None, refresh)
+
+
+def gl_available(*, refresh: bool = False) -> bool:
+    """Whether moderngl gets an EGL context here and draws (the ``gl`` renderer)."""
+    import importlib.util
+
+    present = importlib.util.find_spec("moderngl") is not None
+    return _available(Renderer.GL, GL_PROBE_ENV, present, refresh)
+
+
 def resolve(renderer: Renderer | str) -> Renderer:
-    """``auto`` -> ``egl`` where it works, else ``tiny``; ``egl`` where it does not is an error."""
+    """``auto`` -> ``gl``, else ``egl``, else ``tiny``, whichever works first; ``gl`` or
+    ``egl`` where it does not work is an error."""
     try:
         which = Renderer(renderer)
     except ValueError:
         raise ScenarioError(f"renderer {renderer!r} is not one of "
                             f"{', '.join(r.value for r in Renderer)}") from None
     if which is Renderer.AUTO:
+        if gl_available():
+            return Renderer.GL
         return Renderer.EGL if egl_available() else Renderer.TINY
+    if which is Renderer.GL and not gl_available():
+        raise ScenarioError("renderer gl: moderngl with an EGL context does not work here "
+                            "(pip install moderngl; apt-get install libegl1 libegl-mesa0 "
+                            "libgl1-mesa-dri; or use --renderer tiny)")
     if which is Renderer.EGL and not egl_available():
         raise ScenarioError("renderer egl: PyBullet's EGL plugin does not work here (install "
                             "libegl1 libegl-mesa0 libgl1-mesa-dri, or use --renderer tiny)")
@@ -123,10 +150,16 @@ class RenderBackend:
         self.p, self.cid, self.plugin = p, cid, plugin
         self._mesh_dir: Path | None = None
         self._meshes = 0
+        self.scene: Any = None
+        if renderer is Renderer.GL:
+            from replay.sim.glscene import GLScene
+
+            self.scene = GLScene(p, cid, TINY_LIGHT)
 
     @staticmethod
     def attach(renderer: Renderer | str, p: Any, cid: int) -> RenderBackend:
-        """Set up ``renderer`` (``tiny`` or ``egl``, already resolved) on a fresh client."""
+        """Set up ``renderer`` (``gl``, ``egl`` or ``tiny``, already resolved) on a fresh
+        client."""
         which = Renderer(renderer)
         if which is Renderer.AUTO:
             raise ValueError("resolve() the renderer before attaching it")
@@ -140,26 +173,42 @@ class RenderBackend:
                 raise ScenarioError("renderer egl: PyBullet could not load its EGL plugin")
         return RenderBackend(which, p, cid, plugin)
 
-    def mesh(self, vertices: Sequence[Sequence[float]], indices: Sequence[int],
-             normals: Sequence[Sequence[float]] | None, rgba: Sequence[float]) -> int:
-        """A visual shape for a triangle mesh (an OBJ file under EGL, in memory otherwise)."""
+    def mesh_body(self, vertices: Sequence[Sequence[float]], indices: Sequence[int],
+                  normals: Sequence[Sequence[float]] | None, rgba: Sequence[float],
+                  pos: Sequence[float], orn: Sequence[float] = (0.0, 0.0, 0.0, 1.0), *,
+                  collision: int = -1, mass: float = 0.0) -> int:
+        """A body drawn as one triangle mesh: an OBJ file under EGL, in memory for the
+        TinyRenderer, and kept by the ``gl`` scene itself (PyBullet then holds no visual)."""
         p = self.p
+        if self.scene is not None:
+            body = int(p.createMultiBody(mass, collision, -1, pos, orn, physicsClientId=self.cid))
+            self.scene.add_mesh(body, vertices, indices, normals, rgba)
+            return body
         if self.renderer is Renderer.TINY:
             kw: dict[str, Any] = {"normals": normals} if normals is not None else {}
-            return int(p.createVisualShape(p.GEOM_MESH, vertices=vertices, indices=indices,
-                                           rgbaColor=rgba, physicsClientId=self.cid, **kw))
-        if self._mesh_dir is None:
-            self._mesh_dir = Path(tempfile.mkdtemp(prefix="replay-sim-meshes-"))
-        self._meshes += 1
-        path = self._mesh_dir / f"mesh{self._meshes}.obj"
-        path.write_text(obj_text(vertices, indices, normals))
-        return int(p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=rgba,
-                                       physicsClientId=self.cid))
+            vis = int(p.createVisualShape(p.GEOM_MESH, vertices=vertices, indices=indices,
+                                          rgbaColor=rgba, physicsClientId=self.cid, **kw))
+        else:
+            if self._mesh_dir is None:
+                self._mesh_dir = Path(tempfile.mkdtemp(prefix="replay-sim-meshes-"))
+            self._meshes += 1
+            path = self._mesh_dir / f"mesh{self._meshes}.obj"
+            path.write_text(obj_text(vertices, indices, normals))
+            vis = int(p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=rgba,
+                                          physicsClientId=self.cid))
+        return int(p.createMultiBody(mass, collision, vis, pos, orn, physicsClientId=self.cid))
+
+    def moving(self, body: int) -> None:
+        """Say that ``body`` moves during the run (the ``gl`` scene redraws it each frame)."""
+        if self.scene is not None:
+            self.scene.moving.add(body)
 
     def image(self, width: int, height: int, view: Sequence[float],
               projection: Sequence[float]) -> np.ndarray:
         """A BGR uint8 image (``height`` x ``width`` x 3) of the scene."""
         p = self.p
+        if self.scene is not None:
+            return np.asarray(self.scene.image(width, height, view, projection))
         if self.renderer is Renderer.EGL:
             out: Any = p.getCameraImage(
                 width, height, view, projection, renderer=p.ER_BULLET_HARDWARE_OPENGL,
@@ -177,7 +226,11 @@ class RenderBackend:
         return np.asarray(cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR))  # 10x a numpy channel flip
 
     def close(self) -> None:
-        """Unload the plugin (before the client disconnects) and remove the mesh files."""
+        """Release the GL context, unload the plugin (before the client disconnects), and
+        remove the mesh files."""
+        if self.scene is not None:
+            self.scene.close()
+            self.scene = None
         if self.plugin is not None:
             from replay.sim.world import quiet
 

@@ -182,9 +182,8 @@ class SimWorld:
         col = (p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.cid)
                if collide else -1)
         verts, idx, normals = tiled_box(half, faces)
-        vis = self.render.mesh(verts, idx, normals, rgba)
-        body = int(p.createMultiBody(0, col, vis, pos, p.getQuaternionFromEuler((0, 0, yaw)),
-                                     physicsClientId=self.cid))
+        body = self.render.mesh_body(verts, idx, normals, rgba, pos,
+                                     p.getQuaternionFromEuler((0, 0, yaw)), collision=col)
         self.bodies.append(body)
         return body
 
