@@ -1,12 +1,13 @@
 """Simulator speed per camera renderer, side by side in one run (DESIGN 13 and 15).
 
-For each renderer (TinyRenderer, and PyBullet's EGL plugin where it works) the same scenario is
-simulated for the same length, one after the other in this process, with llvmpipe kept to one
-thread (``LP_NUM_THREADS=1``). The figure is CPU time per simulated second (the machine is shared,
-so wall time says little), and its inverse, the real-time factor on one core; the targets are
-1.2x (DESIGN 13) and 5x (DESIGN 15) with the camera at 10 Hz. Also printed: where the CPU time
-goes (render, ray casts, the rest: set-up, poses, JPEG, messages, writing) and the ratio of
-the renderers.
+For each renderer (PyBullet's TinyRenderer; its EGL plugin and replay's own ``gl`` renderer where
+they work) the same scenario is simulated for the same length, one after the other in this
+process, with llvmpipe kept to one thread (``LP_NUM_THREADS=1``). The figure is CPU time per
+simulated second (the machine is shared, so wall time says little), and its inverse, the
+real-time factor on one core, with and without the set-up; the targets are 1.2x (DESIGN 13)
+and 5x (DESIGN 15) with the camera at 10 Hz. Also printed: where the CPU time goes (set-up,
+render, JPEG encoding, ray casts, people's poses, bag writing, the rest: odometry, messages,
+the loop) and the ratio of the renderers.
 
     python benchmarks/sim.py [--duration-s 20] [--camera-hz 10] [--scenario paper]
 """
@@ -23,12 +24,16 @@ from typing import Any
 
 os.environ.setdefault("LP_NUM_THREADS", "1")  # one core, before the EGL driver loads
 
+import cv2
+
 from replay.sim import record
-from replay.sim.render import Renderer, egl_available
+from replay.sim.render import Renderer, egl_available, gl_available
 from replay.sim.scenario import builtin_scenario
 from replay.sim.sensors import CameraSensor, LaserModel
+from replay.writers import RecordingWriter
 
-SPENT = {"render": 0.0, "rays": 0.0}
+PARTS = ("setup", "render", "jpeg", "rays", "poses", "writing")
+SPENT = dict.fromkeys(PARTS, 0.0)
 
 
 def _timed(fn: Any, key: str) -> Any:
@@ -43,7 +48,7 @@ def _timed(fn: Any, key: str) -> Any:
 
 
 def measure(sc: Any, renderer: Renderer, duration_s: float) -> dict[str, float]:
-    SPENT.update(render=0.0, rays=0.0)
+    SPENT.update(dict.fromkeys(PARTS, 0.0))
     with tempfile.TemporaryDirectory() as tmp:
         cpu0, wall0 = time.process_time(), time.perf_counter()
         result = record.simulate(sc, Path(tmp), duration_s=duration_s, renderer=renderer)
@@ -64,25 +69,38 @@ def main() -> None:
     CameraSensor.render = _timed(CameraSensor.render, "render")  # type: ignore[method-assign]
     LaserModel.true_ranges = _timed(  # type: ignore[method-assign]
         LaserModel.true_ranges, "rays")
-    renderers = [Renderer.TINY] + ([Renderer.EGL] if egl_available() else [])
+    record.Simulation.__init__ = _timed(  # type: ignore[method-assign]
+        record.Simulation.__init__, "setup")
+    record.Simulation.pose_people = _timed(  # type: ignore[method-assign]
+        record.Simulation.pose_people, "poses")
+    RecordingWriter.write = _timed(RecordingWriter.write, "writing")  # type: ignore[method-assign]
+    cv2.imencode = _timed(cv2.imencode, "jpeg")
+    renderers = [Renderer.TINY] + ([Renderer.EGL] if egl_available() else []) + (
+        [Renderer.GL] if gl_available() else [])
     if len(renderers) == 1:
-        print("EGL: not available here (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)")
+        print("EGL: not available here (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri; "
+              "pip install moderngl)")
     rates = {}
     print(f"scenario {sc.name}: {args.duration_s:g} simulated s, camera {args.camera_hz:g} Hz, "
           f"LP_NUM_THREADS={os.environ['LP_NUM_THREADS']}")
     for r in renderers:
         m = measure(sc, r, args.duration_s)
         rate = m["cpu_s"] / m["sim_s"]
+        running = (m["cpu_s"] - m["setup"]) / m["sim_s"]
         rates[r] = rate
-        rest = m["cpu_s"] - m["render"] - m["rays"]
+        rest = m["cpu_s"] - sum(m[k] for k in PARTS)
         print(f"{r.value:>5}: {rate:.3f} CPU s per simulated s -> {1 / rate:.2f}x real time on "
-              f"one core (targets 1.2x, 5x); wall {m['wall_s']:.1f} s for {m['sim_s']:.1f} s")
-        print(f"       render {1e3 * m['render'] / max(m['images'], 1):.1f} ms/image, rays "
-              f"{1e3 * m['rays'] / max(m['scans'], 1):.2f} ms/scan, rest {rest:.2f} s of "
-              f"{m['cpu_s']:.2f} CPU s")
-    if Renderer.EGL in rates:
-        print(f"egl is {rates[Renderer.TINY] / rates[Renderer.EGL]:.2f}x faster than tiny "
-              f"(CPU time per simulated second, measured in this run)")
+              f"one core (targets 1.2x, 5x); {1 / running:.2f}x without the set-up; wall "
+              f"{m['wall_s']:.1f} s for {m['sim_s']:.1f} s")
+        print(f"       render {1e3 * m['render'] / max(m['images'], 1):.1f} ms/image, jpeg "
+              f"{1e3 * m['jpeg'] / max(m['images'], 1):.1f} ms/image, rays "
+              f"{1e3 * m['rays'] / max(m['scans'], 1):.2f} ms/scan")
+        print("       CPU s: " + ", ".join(f"{k} {m[k]:.2f}" for k in PARTS)
+              + f", rest {rest:.2f}; total {m['cpu_s']:.2f}")
+    for r in rates:
+        if r is not Renderer.TINY:
+            print(f"{r.value} is {rates[Renderer.TINY] / rates[r]:.2f}x faster than tiny "
+                  f"(CPU time per simulated second, measured in this run)")
 
 
 if __name__ == "__main__":
