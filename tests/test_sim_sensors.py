@@ -155,6 +155,19 @@ def test_truth_returns_unless_occluded_with_a_crossing_person() -> None:
 
 
 def test_camera_shows_the_clothing_inside_the_projected_truth_box(paper_sim: Simulation) -> None:
+    clothing_inside_the_truth_box(paper_sim)
+
+
+def test_gl_camera_shows_the_clothing_inside_the_projected_truth_box() -> None:
+    from replay.sim.render import gl_available
+
+    if not gl_available():
+        pytest.skip("renderer gl does not work here")
+    with Simulation(builtin_scenario("paper"), duration_s=9.0, renderer="gl") as sim:
+        clothing_inside_the_truth_box(sim)
+
+
+def clothing_inside_the_truth_box(paper_sim: Simulation) -> None:
     t = 8.0
     bgr = paper_sim.image(t)
     (gx, gy, _), _ = paper_sim.pose_people(t)

@@ -108,7 +108,7 @@ def register(app: typer.Typer) -> None:
             "--closed-loop/--open-loop", help="Closed: each tracker drives the robot in its own "
             "recordings (as in the paper). Open (default): an oracle robot.")] = False,
         renderer: Annotated[str, typer.Option(
-            "--renderer", help="Camera renderer: auto, egl or tiny.")] = "auto",
+            "--renderer", help="Camera renderer: auto, gl, egl or tiny.")] = "auto",
         workers: Workers = None,
         ray: RayAddress = None,
         seed: Annotated[int, typer.Option("--seed", help="Suite seed.")] = 0,

@@ -59,8 +59,8 @@ def register(app: typer.Typer) -> None:
             "--follow", help="oracle (drive from truth, default) or a tracker (alg1, mil) "
             "driving the robot in closed loop.")] = None,
         renderer: Annotated[str, typer.Option(
-            "--renderer", help="Camera renderer: auto (EGL where it works, else tiny), egl, "
-            "tiny (docs/protocol.md).")] = "auto",
+            "--renderer", help="Camera renderer: auto (the first of gl, egl, tiny that works), "
+            "gl, egl, tiny (docs/protocol.md).")] = "auto",
     ) -> None:
         """Simulate scenarios in PyBullet and write recordings with ground truth."""
 

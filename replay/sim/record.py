@@ -239,7 +239,7 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
              follow_config: Any = None) -> SimResult:
     """Simulate ``sc`` and write ``out_dir/<name>`` (a ROS 2 bag folder, or ``<name>.bag``).
 
-    ``renderer``: auto, egl or tiny (replay.sim.render); the one used is named in a ROS 2 bag's
+    ``renderer``: auto, gl, egl or tiny (replay.sim.render); the one used is named in a ROS 2 bag's
     ``custom_data`` (``replay.renderer``). ``follow_config``: the closed-loop tracker's config.
     """
     import cv2

@@ -1,16 +1,19 @@
-"""Camera renderers for the simulator: PyBullet's CPU TinyRenderer, or its EGL plugin.
+"""Camera renderers for the simulator: replay's ``gl``, PyBullet's EGL plugin, its TinyRenderer.
 
-Both draw the same scene (the same bodies, colours and pinhole) into the same 640x480 BGR image;
-the recording then holds the same JPEG either way. Measured here (``benchmarks/sim.py``), the EGL
-plugin on Mesa's software EGL (llvmpipe) costs a third to a half of the TinyRenderer's CPU time
-per frame at 640x480, so it is the default where it works (``auto``).
+All three draw the same scene (the same bodies, colours and pinhole) into the same 640x480 BGR
+image, written as the same JPEG at the same quality. Measured here (``benchmarks/sim.py``, one
+llvmpipe core), a frame costs about 100 ms with the TinyRenderer, 35-40 ms with the EGL plugin
+(13 ms of it fixed per-pixel readback and copying inside PyBullet), and 7 ms with ``gl``
+(replay.sim.glscene: the client's shapes drawn with moderngl on EGL, colour read back only).
+``auto`` takes the first that works of gl, egl, tiny; the one used is named in the recording.
 
+Facts about the EGL plugin (pybullet 3.2, Mesa 22), checked here:
 Facts about the EGL plugin (pybullet 3.2, Mesa 22), checked here:
 
 - It must be loaded right after ``connect``: bodies created before it are not drawn.
 - Visual meshes given as in-memory vertices (``createVisualShape(GEOM_MESH, vertices=...)``)
   crash it (a segfault while "extracting mesh"); the same meshes written as Wavefront OBJ files
-  and loaded with ``fileName`` work. :meth:`RenderBackend.mesh` does that for EGL.
+  and loaded with ``fileName`` work. :meth:`RenderBackend.mesh_body` does that for EGL.
 - Every plain render also draws a 4096x4096 shadow map, whatever ``shadow`` says: about 20 ms of
   a 16-bit clear per frame on llvmpipe. The projective-texture mode (the camera's own view and
   projection as the projector) skips that pass and draws the same colours.
@@ -19,7 +22,9 @@ Facts about the EGL plugin (pybullet 3.2, Mesa 22), checked here:
   environment, which spawned workers inherit).
 - The plugin is unloaded before the client disconnects.
 
-Install (Debian/Ubuntu): ``apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri``.
+Install (Debian/Ubuntu): ``apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri``, and
+``pip install moderngl`` (in the ``sim`` extra) for ``gl``. Without them, ``auto`` falls back to
+the TinyRenderer.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ from replay.errors import ScenarioError
 EGL_PROBE_ENV = "REPLAY_EGL_OK"
 GL_PROBE_ENV = "REPLAY_GL_OK"
 PROBE_TIMEOUT_S = 60.0
-#: TinyRenderer lighting (EGL uses the plugin's own light; the test keeps them comparable).
+#: TinyRenderer lighting, also ``gl``'s (EGL uses the plugin's own light; the test keeps them
+#: comparable).
 TINY_LIGHT = {"lightDirection": (0.4, -0.3, 1.0), "lightAmbientCoeff": 0.55,
               "lightDiffuseCoeff": 0.5, "lightSpecularCoeff": 0.02}
 

@@ -5,7 +5,7 @@ range. Gaussian range noise is added and a small share of beams drop out; beams 
 and dropouts are written as inf. The sweep is taken as instantaneous (``time_increment = 0``).
 
 Camera: a pinhole with the rig's K, looking along the optical frame's +z; images come from the
-TinyRenderer or the EGL plugin (replay.sim.render), the main cost of a simulation.
+gl renderer, the EGL plugin or the TinyRenderer (replay.sim.render).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class LaserModel:
 
 
 class CameraSensor:
-    """Renders the rig's camera from a base pose with the TinyRenderer."""
+    """Renders the rig's camera from a base pose (with the world's renderer)."""
 
     NEAR_M, FAR_M = 0.05, 40.0
 

@@ -2,7 +2,7 @@
 
 Everything here is kinematic: bodies are placed with resetBasePositionAndOrientation and the
 simulation is never stepped, because the sensors only need geometry (rayTestBatch for the laser,
-the TinyRenderer for the camera). pybullet is imported here and in the modules that use this
+replay.sim.render for the camera). pybullet is imported here and in the modules that use this
 one, never by ``import replay``.
 """
 
