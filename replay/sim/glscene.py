@@ -123,7 +123,9 @@ def triangles(vertices: np.ndarray, indices: Sequence[int] | np.ndarray,
 
 def box_mesh(extents: Sequence[float]) -> Mesh:
     hx, hy, hz = (float(e) / 2 for e in extents)
-    verts, normals, idx = [], [], []
+    verts: list[list[float]] = []
+    normals: list[list[float]] = []
+    idx: list[int] = []
     for axis in range(3):
         for sign in (1.0, -1.0):
             a, b = (axis + 1) % 3, (axis + 2) % 3
@@ -289,8 +291,9 @@ class GLScene:
         import moderngl
 
         self.p, self.cid = p, cid
-        self.ctx = moderngl.create_context(standalone=True, backend="egl")
-        self.prog = self.ctx.program(vertex_shader=VERTEX_SHADER,
+        create: Any = moderngl.create_context  # its stubs type ``backend`` wrongly
+        self.ctx = create(standalone=True, backend="egl")
+        self.prog: Any = self.ctx.program(vertex_shader=VERTEX_SHADER,
                                      fragment_shader=FRAGMENT_SHADER)
         d = np.asarray(light["lightDirection"], dtype=np.float64)
         self.prog["light_dir"].value = tuple(float(u) for u in d / np.linalg.norm(d))
