@@ -54,8 +54,8 @@ class LaserModel:
         """Noise-free ranges (inf for no return) from the base pose ``pose`` in odom."""
         start = pose.apply(self.origin_base[None, :])[0]
         ends = start + (self.dirs_base @ pose.rotation.T) * self.cfg.range_max_m
-        starts = np.broadcast_to(start, ends.shape)
-        hits = world.p.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=RAY_MASK,
+        starts = [start.tolist()] * len(ends)  # one origin for every beam
+        hits = world.p.rayTestBatch(starts, ends.tolist(), collisionFilterMask=RAY_MASK,
                                     physicsClientId=world.cid)
         frac = np.array([h[2] if h[0] >= 0 else np.inf for h in hits], dtype=np.float64)
         return frac * self.cfg.range_max_m
