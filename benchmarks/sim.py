@@ -10,6 +10,7 @@ render, JPEG encoding, ray casts, people's poses, bag writing, the rest: odometr
 the loop) and the ratio of the renderers.
 
     python benchmarks/sim.py [--duration-s 20] [--camera-hz 10] [--scenario paper]
+                             [--renderers tiny,egl,gl] [--repeat 1]
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -63,6 +65,11 @@ def main() -> None:
     ap.add_argument("--duration-s", type=float, default=20.0)
     ap.add_argument("--camera-hz", type=float, default=10.0)
     ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--renderers", default="tiny,egl,gl",
+                    help="Comma-separated; those that do not work here are left out.")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="Rounds of all renderers in turn (a shared machine's load drifts; "
+                         "each round is printed, then the median per renderer).")
     args = ap.parse_args()
     sc = builtin_scenario(args.scenario)
     sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, rate_hz=args.camera_hz))
@@ -75,19 +82,21 @@ def main() -> None:
         record.Simulation.pose_people, "poses")
     RecordingWriter.write = _timed(RecordingWriter.write, "writing")  # type: ignore[method-assign]
     cv2.imencode = _timed(cv2.imencode, "jpeg")
-    renderers = [Renderer.TINY] + ([Renderer.EGL] if egl_available() else []) + (
-        [Renderer.GL] if gl_available() else [])
-    if len(renderers) == 1:
-        print("EGL: not available here (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri; "
-              "pip install moderngl)")
-    rates = {}
+    works = {Renderer.TINY: lambda: True, Renderer.EGL: egl_available,
+             Renderer.GL: gl_available}
+    asked = [Renderer(name.strip()) for name in args.renderers.split(",") if name.strip()]
+    renderers = [r for r in asked if works[r]()]
+    for r in sorted(set(asked) - set(renderers)):
+        print(f"{r.value}: not available here (apt-get install libegl1 libegl-mesa0 "
+              f"libgl1-mesa-dri; pip install moderngl)")
+    rates: dict[Renderer, list[float]] = {r: [] for r in renderers}
     print(f"scenario {sc.name}: {args.duration_s:g} simulated s, camera {args.camera_hz:g} Hz, "
           f"LP_NUM_THREADS={os.environ['LP_NUM_THREADS']}")
-    for r in renderers:
+    for r in [r for _ in range(args.repeat) for r in renderers]:
         m = measure(sc, r, args.duration_s)
         rate = m["cpu_s"] / m["sim_s"]
         running = (m["cpu_s"] - m["setup"]) / m["sim_s"]
-        rates[r] = rate
+        rates[r].append(rate)
         rest = m["cpu_s"] - sum(m[k] for k in PARTS)
         print(f"{r.value:>5}: {rate:.3f} CPU s per simulated s -> {1 / rate:.2f}x real time on "
               f"one core (targets 1.2x, 5x); {1 / running:.2f}x without the set-up; wall "
@@ -97,9 +106,14 @@ def main() -> None:
               f"{1e3 * m['rays'] / max(m['scans'], 1):.2f} ms/scan")
         print("       CPU s: " + ", ".join(f"{k} {m[k]:.2f}" for k in PARTS)
               + f", rest {rest:.2f}; total {m['cpu_s']:.2f}")
-    for r in rates:
-        if r is not Renderer.TINY:
-            print(f"{r.value} is {rates[Renderer.TINY] / rates[r]:.2f}x faster than tiny "
+    median = {r: statistics.median(v) for r, v in rates.items()}
+    if args.repeat > 1:
+        for r, v in median.items():
+            print(f"{r.value:>5}: median {v:.3f} CPU s per simulated s -> {1 / v:.2f}x real time "
+                  f"over {args.repeat} rounds")
+    for r in median:
+        if r is not Renderer.TINY and Renderer.TINY in median:
+            print(f"{r.value} is {median[Renderer.TINY] / median[r]:.2f}x faster than tiny "
                   f"(CPU time per simulated second, measured in this run)")
 
 

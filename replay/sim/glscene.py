@@ -10,7 +10,9 @@ reads the same bodies, shapes, colours and poses from the PyBullet client and dr
 - lighting is TinyRenderer's (ambient + diffuse of one directional light, ``TINY_LIGHT``),
   evaluated per vertex, so the fragment shader only writes a colour; back faces are culled;
 - only the colour is read back, already top-down and in BGR order (the projection flips y and
-  the shader swaps the channels), so a frame costs a few milliseconds.
+  the shader swaps the channels), so a frame costs a few milliseconds: about 3.5 ms of
+  llvmpipe filling 640x480 pixels, 0.6 ms of geometry, 0.8 ms moving the people's vertices,
+  0.2 ms reading back.
 
 Shapes: boxes, spheres, capsules and cylinders are tessellated here; meshes come from their
 Wavefront OBJ file (a textured mesh is drawn in its texture's mean colour times its RGBA), or
@@ -419,7 +421,7 @@ class GLScene:
             if self.fbo is not None:
                 self.fbo.release()
             self.fbo = self.ctx.framebuffer(
-                color_attachments=[self.ctx.renderbuffer((width, height), 3)],
+                color_attachments=[self.ctx.renderbuffer((width, height), 4)],
                 depth_attachment=self.ctx.depth_renderbuffer((width, height)))
             self.size = (width, height)
         self._update_moving()
@@ -434,8 +436,11 @@ class GLScene:
         for vao in (self.static_vao, self.dyn_vao):
             if vao is not None:
                 vao.render(moderngl.TRIANGLES)
-        data = self.fbo.read(components=3, alignment=1)
-        return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3).copy()
+        import cv2
+
+        # four bytes a pixel read back plainly; three cost llvmpipe a repacking pass (3x slower)
+        bgra = np.frombuffer(self.fbo.read(components=4), dtype=np.uint8)
+        return np.asarray(cv2.cvtColor(bgra.reshape(height, width, 4), cv2.COLOR_BGRA2BGR))
 
     def close(self) -> None:
         self.ctx.release()
