@@ -5,7 +5,7 @@ range. Gaussian range noise is added and a small share of beams drop out; beams 
 and dropouts are written as inf. The sweep is taken as instantaneous (``time_increment = 0``).
 
 Camera: a pinhole with the rig's K, looking along the optical frame's +z; images come from the
-TinyRenderer or the EGL plugin (replay.sim.render), the main cost of a simulation.
+gl renderer, the EGL plugin or the TinyRenderer (replay.sim.render).
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ class LaserModel:
         """Noise-free ranges (inf for no return) from the base pose ``pose`` in odom."""
         start = pose.apply(self.origin_base[None, :])[0]
         ends = start + (self.dirs_base @ pose.rotation.T) * self.cfg.range_max_m
-        starts = np.broadcast_to(start, ends.shape)
-        hits = world.p.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=RAY_MASK,
+        starts = [start.tolist()] * len(ends)  # one origin for every beam
+        hits = world.p.rayTestBatch(starts, ends.tolist(), collisionFilterMask=RAY_MASK,
                                     physicsClientId=world.cid)
         frac = np.array([h[2] if h[0] >= 0 else np.inf for h in hits], dtype=np.float64)
         return frac * self.cfg.range_max_m
@@ -72,7 +72,7 @@ class LaserModel:
 
 
 class CameraSensor:
-    """Renders the rig's camera from a base pose with the TinyRenderer."""
+    """Renders the rig's camera from a base pose (with the world's renderer)."""
 
     NEAR_M, FAR_M = 0.05, 40.0
 
