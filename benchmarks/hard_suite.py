@@ -11,7 +11,7 @@ the paper suite the same way (its groups are then its speed x clothing combinati
 
     python benchmarks/hard_suite.py [--runs 3] [--seed 0] [--duration-s S] [--out DIR]
         [--trackers alg1,alg1-common30,mil-30,fusion,legs] [--groups a,b] [--workers N]
-        [--by group|scenario] [--suite hard|paper] [--causes]
+        [--by group|scenario] [--suite hard|paper] [--causes] [--renderer R]
 
 Tracker specs: ``alg1`` (paper defaults), ``alg1-common30`` (the README's variant: n0 over
 common columns, 30 deg initial sector), ``mil`` (defaults), ``mil-30`` (30 deg sector, as the
@@ -83,8 +83,10 @@ def parse_specs(text: str | None, registered: Sequence[str]) -> list[Spec]:
 # --------------------------------------------------------------------------- simulation
 
 
-def _fingerprint(scenario: Any, duration_s: float | None) -> str:
-    return hashlib.sha256(f"{scenario!r}|{duration_s!r}".encode()).hexdigest()
+def _fingerprint(scenario: Any, duration_s: float | None, renderer: str = "auto") -> str:
+    """What a recording was made from; a pinned renderer is part of it (the images differ)."""
+    pinned = "" if renderer == "auto" else f"|{renderer}"
+    return hashlib.sha256(f"{scenario!r}|{duration_s!r}{pinned}".encode()).hexdigest()
 
 
 def _marker(path: Path) -> Path:
@@ -92,7 +94,7 @@ def _marker(path: Path) -> Path:
 
 
 def simulate_case(scenario: Any, out_dir: Path, duration_s: float | None,
-                  fingerprint: str) -> tuple[str, float]:
+                  fingerprint: str, renderer: str = "auto") -> tuple[str, float]:
     """Simulate one case in this fresh process; its path and the wall seconds it took."""
     from replay.atomic import atomic_write_text
     from replay.sim.record import output_path, simulate
@@ -103,22 +105,22 @@ def simulate_case(scenario: Any, out_dir: Path, duration_s: float | None,
     elif stale.exists():
         stale.unlink()
     t0 = time.perf_counter()
-    result = simulate(scenario, out_dir, duration_s=duration_s)
+    result = simulate(scenario, out_dir, duration_s=duration_s, renderer=renderer)
     atomic_write_text(_marker(result.path), fingerprint)
     return str(result.path), time.perf_counter() - t0
 
 
 def simulate_suite(out_dir: Path, scenarios: list[Any], duration_s: float | None,
-                   workers: int) -> tuple[list[Path], float, float]:
+                   workers: int, renderer: str = "auto") -> tuple[list[Path], float, float]:
     """The recordings of ``scenarios``, simulating only those missing; (paths, simulated
-    seconds, wall seconds) of the ones simulated now."""
+    seconds, wall seconds) of the ones simulated now. ``renderer``: replay.sim.render's."""
     from replay.sim.record import output_path
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [output_path(sc, out_dir) for sc in scenarios]
     todo = [i for i, (sc, p) in enumerate(zip(scenarios, paths, strict=True))
             if not (p.exists() and _marker(p).is_file()
-                    and _marker(p).read_text() == _fingerprint(sc, duration_s))]
+                    and _marker(p).read_text() == _fingerprint(sc, duration_s, renderer))]
     print(f"simulate: {len(todo)} of {len(scenarios)} recordings to make", file=sys.stderr)
     sim_s = wall_s = 0.0
     if todo:
@@ -126,7 +128,8 @@ def simulate_suite(out_dir: Path, scenarios: list[Any], duration_s: float | None
         with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx,
                                     max_tasks_per_child=1) as pool:
             futures = {pool.submit(simulate_case, scenarios[i], out_dir, duration_s,
-                                   _fingerprint(scenarios[i], duration_s)): i for i in todo}
+                                   _fingerprint(scenarios[i], duration_s, renderer), renderer): i
+                       for i in todo}
             for fut in cf.as_completed(futures):
                 sc = scenarios[futures[fut]]
                 _, took = fut.result()
@@ -272,6 +275,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--by", choices=("group", "scenario"), default="group")
     ap.add_argument("--suite", choices=("hard", "paper"), default="hard")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--renderer", default="auto", help="the simulator's camera renderer "
+                    "(auto, gl, egl, tiny): pin it to compare figures across machines")
     ap.add_argument("--causes", action="store_true", help="also print the failure causes "
                     "(replay.attribution) per tracker, from `replay score` of every unit")
     args = ap.parse_args(argv)
@@ -295,7 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios = [sc for sc in scenarios if group_of(sc) in wanted]
     out = args.out
     recordings, sim_s, sim_wall = simulate_suite(out / "recordings", scenarios, args.duration_s,
-                                                 args.workers)
+                                                 args.workers, args.renderer)
     df, computed, replay_wall = replay_all(recordings, specs, out, args.workers)
     if not len(df):
         raise SystemExit("no unit finished")

@@ -12,12 +12,14 @@ Each table is a function below and sits in README.md between ``<!-- table:NAME -
   (recording, variant), through ``benchmarks/alg1_variants.py``.
 * ``hard``: every tracker on the hard suite (one seed per case, cut to 16 s), % correct / false
   positive / lost and mu per group, through ``benchmarks/hard_suite.py``.
-* ``causes``: the same runs' false-positive and lost episodes per cause (``replay.attribution``).
+* ``paper``: the same trackers on the paper suite (2 seeds per speed and clothing, 30 s).
+* ``causes``: the hard suite's false-positive and lost episodes per cause (``replay.attribution``).
 * ``protocol``: the reduced protocol (``replay protocol --runs 2 --duration-s 30``) and the same
   recordings replayed with the variant (``replay batch ... --set ...``), beside the paper's
   Table 1.
 
-The figures depend on the versions in ``constraints.txt`` (OpenCV above all); install with
+The figures depend on the renderer (RENDERER, PyBullet's EGL plugin: ``apt-get install libegl1
+libegl-mesa0 libgl1-mesa-dri``) and on the versions in ``constraints.txt``; install with
 ``pip install -e '.[all]' -c constraints.txt`` to reproduce them. Work goes to ``--work DIR``
 (default ``readme_tables_work/``), where finished recordings and units are kept between runs.
 The performance table is not made here: each benchmark script prints its own figures.
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import functools
 import json
 import multiprocessing as mp
 import re
@@ -38,6 +41,9 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DURATION_S = 30.0
+#: The simulator's camera renderer of every table's recordings. Pinned: another renderer draws
+#: slightly different images, and alg1's and fusion's figures follow the images.
+RENDERER = "egl"
 #: Variant strings of benchmarks/alg1_variants.py, with the column titles of the table.
 VARIANTS = {"all+s2": "alg1, paper defaults", "common+s2": "alg1, `common`",
             "common@30+s2": "alg1, `common` + 30 deg", "mil@30": "mil (30 deg)"}
@@ -56,20 +62,30 @@ PAPER_TABLE1 = {  # the paper's Table 1: (MIL 0.5, MIL 0.9, "Alg1 0.5 / 0.9")
 
 
 def simulated(work: Path) -> list[tuple[str, Path]]:
-    """The ten 30 s runs of the variant table: (row label, recording), simulated once."""
-    from replay.sim.record import simulate
+    """The ten 30 s runs of the variant table: (row label, recording), simulated once.
+
+    Through benchmarks/hard_suite.py's ``simulate_suite``: a recording is reused only when its
+    marker says it was made from the same scenario, duration and renderer, so a recording left
+    over from other code or settings never feeds a table.
+    """
+    import dataclasses
+    import os
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import hard_suite as hs
+
+    from replay.sim.scenario import builtin_scenario
     from replay.sim.suites import suite
 
-    out = work / "recordings"
-    rows: list[tuple[str, Path]] = []
     paper = sorted(suite("paper", runs=2, seed=0),
                    key=lambda sc: (sc.name.split("_")[1] != "trousers", sc.name))
-    hard = [sc for sc in suite("hard", runs=1, seed=0) if sc.name.rsplit("_s", 1)[0] in HARD]
-    for sc in [*paper, *hard]:
-        found = [p for p in out.glob(f"{sc.name}*") if not p.name.endswith(".tmp")]
-        path = found[0] if found else simulate(sc, out, duration_s=DURATION_S).path
-        rows.append((_label(sc.name), Path(path)))
-    return rows
+    # the two single-file scenarios (replay/sim/scenarios/hard_*.toml), seed 0; builtin_scenario
+    # raises if one goes, so no row disappears without a word
+    hard = [dataclasses.replace(builtin_scenario(n), seed=0, name=f"{n}_s000") for n in HARD]
+    scenarios = [*paper, *hard]
+    paths, _, _ = hs.simulate_suite(work / "recordings", scenarios, DURATION_S,
+                                    os.cpu_count() or 1, RENDERER)
+    return [(_label(sc.name), p) for sc, p in zip(scenarios, paths, strict=True)]
 
 
 def _label(name: str) -> str:
@@ -128,7 +144,7 @@ def protocol(work: Path) -> str:
     from replay.protocol import run_protocol
 
     base = run_protocol(work / "protocol", runs=2, duration_s=DURATION_S, seed=0,
-                        cfg=load_config(None))
+                        cfg=load_config(None), renderer=RENDERER)
     var = run_batch([str(work / "protocol" / "recordings")], ["alg1", "mil"],
                     load_config(None, VARIANT_SETS), out_dir=work / "protocol_variant",
                     report=False)
@@ -160,9 +176,10 @@ HARD_SPECS = {"alg1": "alg1", "alg1-common30": "alg1 variant", "mil-30": "mil (3
 HARD_DURATION_S = 16.0
 
 
-def _hard_suite(work: Path) -> tuple[Any, Any, list[Any]]:
-    """The hard suite, one seed per case cut to 16 s, replayed by every spec of HARD_SPECS:
-    (the hard_suite module, its results rows, the specs)."""
+def _suite_runs(work: Path, name: str) -> tuple[Any, Any, list[Any]]:
+    """A suite replayed by every spec of HARD_SPECS through benchmarks/hard_suite.py: the hard
+    suite with one seed per case cut to 16 s, or the paper suite with 2 seeds cut to 30 s.
+    Returns (the hard_suite module, its results rows, the specs)."""
     import os
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -171,18 +188,18 @@ def _hard_suite(work: Path) -> tuple[Any, Any, list[Any]]:
     from replay.sim.suites import suite
     from replay.trackers import names
 
-    out = work / "hard_suite"
+    out = work / f"{name}_suite"
+    runs, duration = (1, HARD_DURATION_S) if name == "hard" else (2, DURATION_S)
     specs = hs.parse_specs(",".join(HARD_SPECS), names())
     workers = os.cpu_count() or 1
-    recordings, _, _ = hs.simulate_suite(out / "recordings", list(suite("hard", runs=1, seed=0)),
-                                         HARD_DURATION_S, workers)
+    recordings, _, _ = hs.simulate_suite(out / "recordings", list(suite(name, runs=runs, seed=0)),
+                                         duration, workers, RENDERER)
     df, _, _ = hs.replay_all(recordings, specs, out, workers)
     return hs, df, specs
 
 
-def hard(work: Path) -> str:
-    """Every tracker on the hard suite: % correct / FP / lost and mu per group."""
-    hs, df, specs = _hard_suite(work)
+def _suite_table(work: Path, name: str) -> str:
+    hs, df, specs = _suite_runs(work, name)
     lines = ["| group | runs | " + " | ".join(HARD_SPECS[s.label] for s in specs) + " |",
              "|---" * (len(specs) + 2) + "|"]
     groups = sorted(df["group"].astype(str).unique())
@@ -197,11 +214,21 @@ def hard(work: Path) -> str:
     return "\n".join(lines)
 
 
+def hard(work: Path) -> str:
+    """Every tracker on the hard suite: % correct / FP / lost and mu per group."""
+    return _suite_table(work, "hard")
+
+
+def paper(work: Path) -> str:
+    """Every tracker on the paper suite (2 seeds, 30 s): % correct / FP / lost and mu."""
+    return _suite_table(work, "paper")
+
+
 def causes(work: Path) -> str:
     """False-positive and lost episodes of the hard suite per tracker and cause."""
     from replay.attribution import CAUSES
 
-    hs, _, specs = _hard_suite(work)
+    hs, _, specs = _suite_runs(work, "hard")
     runs = hs.scored_runs(work / "hard_suite", specs)
     lines = ["| tracker | kind | episodes | " + " | ".join(CAUSES) + " |",
              "|---" * (len(CAUSES) + 3) + "|"]
@@ -214,8 +241,122 @@ def causes(work: Path) -> str:
     return "\n".join(lines)
 
 
+@functools.cache
+def _bench(args: tuple[str, ...]) -> str:
+    """The output of ``python benchmarks/<args>`` (a fresh process, as a user runs it)."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / args[0]), *args[1:]],
+                          capture_output=True, text=True, check=False, cwd=ROOT)
+    if done.returncode:
+        raise RuntimeError(f"benchmarks/{' '.join(args)} failed: {done.stderr.strip()[-300:]}")
+    return done.stdout
+
+
+def _find(pattern: str, text: str, what: str) -> list[str]:
+    """Every match of ``pattern`` (its first group) in a benchmark's output; an error when none."""
+    found = re.findall(pattern, text)
+    if not found:
+        raise RuntimeError(f"{what}: no {pattern!r} in the benchmark's output")
+    return [f if isinstance(f, str) else f[0] for f in found]
+
+
+def _perf_ingest() -> str:
+    cells = []
+    for fmt in ("mcap", "sqlite3", "ros1"):
+        out = _bench(("ingest.py", "--format", fmt))
+        ratio = _find(r"cpu time: .*ratio ([\d.]+)", out, "ingest")[0]
+        cells.append(f"{ratio}x ({fmt})")
+    return ", ".join(cells)
+
+
+def _perf_memory() -> str:
+    out = _bench(("ingest.py", "--format", "mcap"))
+    ratio = _find(r"peak memory \(rss\): .*ratio ([\d.]+)", out, "memory")[0]
+    return f"{ratio}x RSS"
+
+
+def _perf_rerun() -> str:
+    out = _bench(("rerun_overhead.py",))
+    best, med = re.search(r"ratio with/without \(best\): ([\d.]+)x\s+\(median: ([\d.]+)x",
+                          out).groups()  # type: ignore[union-attr]
+    per_min = _find(r"\.rrd size \(full\): .* = ([\d.]+) MB per minute", out, "rrd")[0]
+    return (f"{float(best):.2f}x best, {float(med):.2f}x median; {float(per_min):.0f} MB of "
+            ".rrd a minute")
+
+
+def _perf_batch() -> str:
+    out = _bench(("batch.py",))
+    ratio = _find(r"throughput 2 vs 1 workers: ([\d.]+)x", out, "batch")[0]
+    same = _find(r"results identical 1 vs 2 workers: (\w+)", out, "batch")[0]
+    ray = re.search(r"\(([+-][\d.]+) s per unit\)", out)
+    return (f"{ratio}x; results identical on 1 and 2 workers: {same.lower()}"
+            + (f"; Ray {ray.group(1)} s per unit" if ray else ""))
+
+
+def _tracker_out() -> str:
+    """benchmarks/tracker.py on the bundled sample with a table and a crossing person."""
+    return _bench(("tracker.py", str(ROOT / "recordings" / "03_hard_table_crossing")))
+
+
+def _perf_alg1() -> str:
+    return _find(r"ratio alg1 own work / LRF TrackerMIL update:\s+([\d.]+)", _tracker_out(),
+                 "alg1")[0]
+
+
+def _perf_fusion() -> str:
+    return _find(r"ratio fusion own work / camera TrackerMIL update:\s+([\d.]+)",
+                 _tracker_out(), "fusion")[0]
+
+
+def _perf_legs() -> str:
+    out = _tracker_out()
+    ms = _find(r"legs step \(whole\)\s+([\d.]+)", out, "legs")[0]
+    ratio = _find(r"ratio legs step / camera TrackerMIL update:\s+([\d.]+)", out, "legs")[0]
+    return f"{ms} ms, {ratio} of an update"
+
+
+def _perf_sim() -> str:
+    out = _bench(("sim.py",))
+    found = re.findall(r"^\s*(\w+): [\d.]+ CPU s per simulated s -> ([\d.]+)x real time", out,
+                       re.M)
+    if not found:
+        raise RuntimeError("sim.py: no real-time factor in its output")
+    return ", ".join(f"{name} {x}x" for name, x in found)
+
+
+#: The performance table: (what, target, how to measure it from a benchmark's output).
+PERF: list[tuple[str, str, Callable[[], str]]] = [
+    ("frame assembly vs a bare rosbags AnyReader loop (`ingest.py`)", "<= 1.5x", _perf_ingest),
+    ("peak memory, 10x vs 1x recording length (`ingest.py`)", "<= 1.2x", _perf_memory),
+    ("alg1's own work vs one TrackerMIL update (`tracker.py`, sample 03)", "<= 0.3", _perf_alg1),
+    ("Rerun logging overhead (`rerun_overhead.py`)", "<= 1.25x", _perf_rerun),
+    ("fusion's own work vs one TrackerMIL update (`tracker.py`, sample 03)", "<= 0.5",
+     _perf_fusion),
+    ("legs per scan (`tracker.py`, sample 03)", "<= 3 ms, < 0.1 of a TrackerMIL update",
+     _perf_legs),
+    ("simulator, camera at 10 Hz, one core (`sim.py`)", ">= 5x real time", _perf_sim),
+    ("batch, 2 workers vs 1 (`batch.py`)", ">= 1.8x", _perf_batch),
+]
+
+
+def perf(work: Path) -> str:
+    """Every performance figure of the README, each from its benchmark script's own output."""
+    import os
+
+    lines = ["| what | target | measured |", "|---|---|---|"]
+    loads = []
+    for what, target, measure in PERF:
+        loads.append(os.getloadavg()[0])
+        lines.append(f"| {what} | {target} | {measure()} |")
+    lines.append(f"| load average while measuring (2 cores) | | {min(loads):.1f}-"
+                 f"{max(loads):.1f} |")
+    return "\n".join(lines)
+
+
 TABLES: dict[str, Callable[[Path], str]] = {"variants": variants, "protocol": protocol,
-                                            "hard": hard, "causes": causes}
+                                            "hard": hard, "causes": causes, "paper": paper,
+                                            "perf": perf}
 
 
 # --------------------------------------------------------------------------- README blocks

@@ -65,3 +65,35 @@ def test_causes_table_sums_episodes_per_tracker_and_names_each_groups_main_cause
     assert (lost_b["episodes"], lost_b["init"]) == ("4", "4")
     assert dict(zip(head, rows[("b", "false positive")], strict=True))[
         "most common cause per group"] == "-"
+
+
+def test_perf_table_reads_each_figure_from_its_benchmark_output(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    outputs = {
+        "ingest.py": "cpu time: frame assembly 1.0 s for 9 frames (9 frames/s); bare AnyReader "
+                     "loop 0.8 s; ratio 1.25 (target <= 1.5)\n"
+                     "peak memory (rss): 1x 10.0 MiB, 10x 11.0 MiB; ratio 1.10 (target <= 1.2)\n",
+        "tracker.py": "ratio alg1 own work / LRF TrackerMIL update:    0.210 (target <= 0.3)\n"
+                      "  legs step (whole)                            2.10  (target <= 3 ms)\n"
+                      "ratio legs step / camera TrackerMIL update:     0.040 (target < 0.1)\n"
+                      "ratio fusion own work / camera TrackerMIL update: 0.150 (target <= 0.5)\n",
+        "rerun_overhead.py": "ratio with/without (best): 1.020x  (median: 1.050x)  target\n"
+                             ".rrd size (full): 9.50 MB = 19.0 MB per minute of recording\n",
+        "sim.py": " tiny: 1.000 CPU s per simulated s -> 1.00x real time on one core\n"
+                  "  egl: 0.200 CPU s per simulated s -> 5.00x real time on one core\n",
+        "batch.py": "throughput 2 vs 1 workers: 1.90x (target >= 1.8x on 2 cores)\n"
+                    "results identical 1 vs 2 workers: True\n"
+                    "ray overhead vs local 2 workers: 1.20x wall time (+0.90 s per unit), 2x\n",
+    }
+    monkeypatch.setattr(rt, "_bench", lambda args: outputs[args[0]])
+    lines = rt.perf(tmp_path).splitlines()
+    cells = [line.split("|")[-2].strip() for line in lines[2:]]
+    assert lines[-1].startswith("| load average while measuring")
+    assert cells[0] == "1.25x (mcap), 1.25x (sqlite3), 1.25x (ros1)"
+    assert cells[1] == "1.10x RSS"
+    assert cells[2] == "0.210"
+    assert cells[3] == "1.02x best, 1.05x median; 19 MB of .rrd a minute"
+    assert cells[4] == "0.150"
+    assert cells[5] == "2.10 ms, 0.040 of an update"
+    assert cells[6] == "tiny 1.00x, egl 5.00x"
+    assert cells[7] == "1.90x; results identical on 1 and 2 workers: true; Ray +0.90 s per unit"
