@@ -107,18 +107,32 @@ def _pct(v: float) -> str:
 
 
 def variants(work: Path) -> str:
-    """alg1 variants and mil: % correct / false positive / lost per recording."""
+    """alg1 variants and mil: % correct / false positive / lost per recording.
+
+    Each (recording, variant) result is kept in ``work/variants/`` under the recording's hash,
+    so a second run (``--diff`` after ``--print``) costs nothing."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from alg1_variants import evaluate
+
+    from replay.atomic import atomic_write_text
+    from replay.manifest import recording_hash
 
     lines = ["| recording | " + " | ".join(VARIANTS.values()) + " |",
              "|---" * (len(VARIANTS) + 1) + "|"]
     ctx = mp.get_context("spawn")
+    cache = work / "variants"
+    cache.mkdir(parents=True, exist_ok=True)
     for label, path in simulated(work):
+        sha = recording_hash(path)[:16]
         cells = []
         for variant in VARIANTS:
-            with ctx.Pool(1) as pool:  # a fresh process per unit (DESIGN 6)
-                r = pool.apply(evaluate, (str(path), variant, False))
+            kept = cache / f"{path.name}-{sha}-{variant}.json"
+            if kept.is_file():
+                r = json.loads(kept.read_text())
+            else:
+                with ctx.Pool(1) as pool:  # a fresh process per unit (DESIGN 6)
+                    r = pool.apply(evaluate, (str(path), variant, False))
+                atomic_write_text(kept, json.dumps(r))
             cells.append(" / ".join(_pct(r[k]) for k in ("correct", "false_positive", "lost")))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
