@@ -5,26 +5,37 @@ event log at the side. Features, error and the decision panel are tabs beside rh
 world view, the 3D world, the crops and the legend are tabs under the events.
 Entity paths come from ``replay.rerun_log``; this module only arranges views over them.
 
-The top-down view looks straight down on the odom plane (+x right, +y up) from ``TOP_HEIGHT_M``
-and follows the robot (its eye tracks ``world/robot``), so the robot, the people, the scan and the
-estimates keep a readable size. It is a 3D view with a fixed top-down eye rather than a 2D view
-because every ``world/`` entity is 3D (trackers may add ``world/<t>/gate`` and
-``world/<t>/tracks`` in any spatial archetype); the free 3D view stays available as a tab.
+The top-down view is a 2D view of the robot-centred map ``follow/`` (replay.rerun_follow): the
+robot sits at the origin heading up, and a fixed ``FOLLOW_BOUNDS_M`` window of floor around it
+keeps the robot, the people, the scan and the estimates at a readable size while it moves. The
+trails are the last ``TRAIL_S`` seconds. The free 3D view of ``world/`` stays available as a tab.
 The default timeline is ``time``: seconds since the first scan.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import rerun as rr
 import rerun.blueprint as rrb
 
-#: Height of the top-down eye above the odom plane: about 8 m x 6 m of floor in view.
-TOP_HEIGHT_M = 7.0
+#: The top-down window in the view's axes (metres; x right, y down): 7 m x 7 m of floor, 2 m
+#: of it behind the robot.
+FOLLOW_BOUNDS_M = ((-3.5, 3.5), (-5.0, 2.0))
+#: Length of the trails in the top-down view (s), and in frames on the ``frame`` timeline.
+TRAIL_S = 30.0
+TRAIL_FRAMES = 300
 #: The timelines whose paths are shown as trails, the default first.
 TIMELINES = ("time", "ros_time", "frame")
+
+
+def _recent(timeline: str) -> rr.VisibleTimeRange:
+    """The last ``TRAIL_S`` seconds (``TRAIL_FRAMES`` frames) up to the time cursor."""
+    start = (rr.TimeRangeBoundary.cursor_relative(seq=-TRAIL_FRAMES) if timeline == "frame"
+             else rr.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_S))
+    return rr.VisibleTimeRange(timeline, start=start,
+                               end=rr.TimeRangeBoundary.cursor_relative())
 
 
 def _always(timeline: str) -> rr.VisibleTimeRange:
@@ -78,7 +89,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
     trails: dict[Any, Any] = {p: rrb.VisibleTimeRanges([_always(tl) for tl in TIMELINES])
                               for p in paths}
     world = rrb.Spatial3DView(name="world 3D", origin="world", overrides=dict(trails))
-    top = top_down_view(ts, overrides=trails)
+    top = top_down_view(ts)
     decision = rrb.Grid(
         *[rrb.TextDocumentView(name=f"{t} decision", origin=f"decision/{t}/table") for t in ts],
         *[rrb.BarChartView(name=f"{t} truth - chosen, n0..n7",
@@ -123,20 +134,17 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
     )
 
 
-def top_down_view(trackers: Sequence[str], *,
-                  overrides: Mapping[Any, Any] | None = None) -> rrb.Spatial3DView:
-    """The odom plane from straight above, following the robot (see the module docstring)."""
-    contents = ["+ world/**", "- world/robot/camera", "- world/robot/camera/**",
-                *[f"+ world/{t}/{leaf}/**" for t in trackers for leaf in ("gate", "tracks")]]
-    return rrb.Spatial3DView(
-        name="top-down (odom)",
-        origin="world",
-        contents=contents,
-        overrides=dict(overrides or {}),
-        eye_controls=rrb.EyeControls3D(
-            position=(0.0, -0.01, TOP_HEIGHT_M),
-            look_target=(0.0, 0.0, 0.0),
-            eye_up=(0.0, 1.0, 0.0),
-            tracking_entity="world/robot",
-        ),
+def top_down_view(trackers: Sequence[str]) -> rrb.Spatial2DView:
+    """The robot-centred map from above, a fixed window around the robot (module docstring)."""
+    from replay.rerun_follow import PATHS, ROOT
+
+    trails: dict[Any, Any] = {
+        p: rrb.VisibleTimeRanges([_recent(tl) for tl in TIMELINES])
+        for p in (*PATHS, *[f"{ROOT}/odom/path/{t}" for t in trackers])}
+    (x0, x1), (y0, y1) = FOLLOW_BOUNDS_M
+    return rrb.Spatial2DView(
+        name="top-down (follows the robot)",
+        origin=ROOT,
+        overrides=trails,
+        visual_bounds=rrb.VisualBounds2D(x_range=(x0, x1), y_range=(y0, y1)),
     )

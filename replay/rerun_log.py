@@ -48,6 +48,7 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 
+from replay import rerun_follow as follow
 from replay.config import LrfImageConfig, to_dict
 from replay.errors import OutputError
 from replay.rerun_tracks import TrackLayer
@@ -92,10 +93,17 @@ TRACKER_PATHS = (
     "metrics/{t}/truth_rho", "lrf/{t}/truth_rho", "decision/{t}/table",
 )
 #: Paths left out at LogLevel.LIGHT.
-FULL_ONLY = ("lrf/{t}/patch", "camera/{t}/c_p", "camera/{t}/c_tau", "world/robot/laser/scan")
+FULL_ONLY = ("lrf/{t}/patch", "camera/{t}/c_p", "camera/{t}/c_tau", "world/robot/laser/scan",
+             "follow/robot/scan")
 WORLD_PATHS = ("world/robot", "world/path/robot", "world/truth/target", "world/truth/others",
                "world/path/truth", "world/robot/laser/scan", "world/path/others",
                "world/robot/camera_wedge")
+#: The robot-centred 2D map (replay.rerun_follow), shared and per tracker.
+FOLLOW_PATHS = ("follow/robot", "follow/robot/body", "follow/robot/heading",
+                "follow/robot/camera_wedge", "follow/robot/scan", "follow/odom",
+                "follow/odom/path/robot", "follow/odom/truth/target", "follow/odom/truth/others",
+                "follow/odom/path/truth", "follow/odom/path/others")
+FOLLOW_TRACKER_PATHS = ("follow/odom/{t}/estimate", "follow/odom/path/{t}")
 
 
 class LogLevel(enum.StrEnum):
@@ -112,9 +120,9 @@ def entity_paths(trackers: Sequence[str], level: LogLevel = LogLevel.FULL) -> li
     ``camera/<t>/sample`` comes only with an init, ``decision/<t>/truth_minus_chosen`` only with
     rho at both the truth and the chosen point.
     """
-    out = list(SHARED_PATHS) + list(WORLD_PATHS)
+    out = list(SHARED_PATHS) + list(WORLD_PATHS) + list(FOLLOW_PATHS)
     for t in trackers:
-        out += [p.format(t=t) for p in TRACKER_PATHS]
+        out += [p.format(t=t) for p in TRACKER_PATHS + FOLLOW_TRACKER_PATHS]
     if level is LogLevel.LIGHT:
         drop = {p.format(t=t) for p in FULL_ONLY for t in trackers}
         out = [p for p in out if p not in drop]
@@ -577,15 +585,17 @@ class RerunSink:
         rig = meta.rig
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         angles = np.linspace(0, 2 * np.pi, 33)
-        rec.log("world/robot/body", rr.LineStrips3D([_xyz(np.column_stack(
-            [0.27 * np.cos(angles), 0.27 * np.sin(angles)]))], colors=ROBOT_WHITE), static=True)
+        body = _xyz(np.column_stack([0.27 * np.cos(angles), 0.27 * np.sin(angles)]))
+        rec.log("world/robot/body", rr.LineStrips3D([body], colors=ROBOT_WHITE), static=True)
         rec.log("world/robot/heading", rr.Arrows3D(vectors=[[0.4, 0, 0]], colors=ROBOT_WHITE),
                 static=True)
         for name, tf in (("laser", rig.laser_in_base), ("camera", rig.camera_in_base)):
             rec.log(f"world/robot/{name}", rr.Transform3D(translation=tf.translation,
                                                           mat3x3=tf.rotation), static=True)
+        wedge = camera_wedge(rig)
         rec.log("world/robot/camera_wedge", rr.LineStrips3D(
-            [camera_wedge(rig)], colors=(90, 140, 255), radii=0.01), static=True)
+            [wedge], colors=(90, 140, 255), radii=0.01), static=True)
+        follow.log_static(rec, body, wedge, robot_colour=ROBOT_WHITE, wedge_colour=(90, 140, 255))
         rec.log("world/robot/camera", rr.Pinhole(image_from_camera=rig.camera.K,
                                                  resolution=[rig.camera.width, rig.camera.height],
                                                  camera_xyz=rr.ViewCoordinates.RDF,
@@ -711,6 +721,9 @@ class RerunSink:
         if self.level is LogLevel.FULL:
             styles.append(("world/robot/laser/scan",
                            rr.Points3D.from_fields(colors=(200, 200, 200), radii=0.015)))
+        styles += follow.styles(
+            [(t, TRACKER_COLOURS[i % len(TRACKER_COLOURS)]) for i, t in enumerate(self._trackers)],
+            robot=ROBOT_WHITE, truth=TRUTH_GREEN, others=OTHERS_GREY, scan=(200, 200, 200))
         for path, arch in styles:
             rec.log(path, arch, static=True)
 
@@ -769,9 +782,13 @@ class RerunSink:
                 translation=(pose.x_m, pose.y_m, 0.0),
                 rotation_axis_angle=rr.RotationAxisAngle(axis=(0, 0, 1), radians=pose.yaw_rad)))
             rec.log("world/path/robot", rr.Points3D([(pose.x_m, pose.y_m, 0.0)]))
+        scan_base = None
         if self.level is LogLevel.FULL:
             pts = frame.scan.points_xy[frame.scan.valid]
             rec.log("world/robot/laser/scan", rr.Points3D(_xyz(pts)))
+            if self._meta is not None:
+                scan_base = self._meta.rig.laser_to_base(pts)[:, :2]
+        follow.log_frame(self._put, rec, frame, scan_base, first=self._frames_logged == 0)
         truth = frame.truth
         if truth is not None:
             target = [] if truth.target_xy_m is None else [truth.target_xy_m]
@@ -800,6 +817,7 @@ class RerunSink:
             rec.log(f"world/path/{t}", rr.Points3D(est))
         else:
             self._put(rec, f"world/{t}/estimate", rr.Points3D(np.zeros((0, 3))), empty=True)
+        follow.log_estimate(self._put, rec, t, scored.odom_xy_m)
         self._log_events(rec, t, scored)
         from replay.rerun_legs import log_legs_step
 
@@ -926,9 +944,11 @@ class RerunSink:
                 xy = (frame.pose.x_m, frame.pose.y_m)
             else:
                 continue
+            colour = RED if str(a.kind) == "false_positive" else (255, 220, 0)
             rec.log(f"world/annotations/{a.id}", rr.Points3D(
-                _xyz([xy]), colors=RED if str(a.kind) == "false_positive" else (255, 220, 0),
-                radii=0.15, labels=[f"{a.kind}: {a.note}"]))
+                _xyz([xy]), colors=colour, radii=0.15, labels=[f"{a.kind}: {a.note}"]))
+            rec.log(f"follow/odom/annotations/{a.id}", rr.Points2D(
+                [xy], colors=colour, radii=0.15, labels=[f"{a.kind}: {a.note}"]))
 
     @staticmethod
     def _summary_text(summary: Mapping[str, Any]) -> str:

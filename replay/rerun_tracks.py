@@ -8,6 +8,8 @@ same tree as alg1 under its own name:
   state (tracking / occluded / lost); ``lrf/<t>/gate`` the same in LRF_img pixels.
 - ``world/<t>/tracks`` and ``lrf/<t>/tracks``: every person track with its id, the target
   marked.
+- ``follow/odom/<t>/gate`` and ``follow/odom/<t>/tracks``: the same in 2D for the
+  robot-centred map (replay.rerun_follow).
 - ``lrf/<t>/why``: every candidate coloured by its reason (accepted, gate, other_track, rho,
   appearance); hover a point for its reason.
 
@@ -99,16 +101,21 @@ def _log_gate(put: Put, rec: rr.RecordingStream, t: str, frame: Frame, step: Tra
               lrf: LrfImageConfig) -> None:
     gate = step.gate
     if gate is None:
-        put(rec, f"world/{t}/gate", rr.Clear(recursive=True), empty=True)
-        put(rec, f"lrf/{t}/gate", rr.Clear(recursive=True), empty=True)
+        for root in ("world", "follow/odom", "lrf"):
+            put(rec, f"{root}/{t}/gate", rr.Clear(recursive=True), empty=True)
         return
     outline = ellipse(gate)
     label = f"{t} gate: {step.state} (chi2 {gate.chi2:.2f})"
-    put(rec, f"world/{t}/gate", rr.LineStrips3D([to_odom(rig, frame, outline)], colors=GATE_COLOUR,
-                                             labels=label, radii=0.01))
+    odom, centre = to_odom(rig, frame, outline), to_odom(rig, frame, [gate.center_xy_m])
+    put(rec, f"world/{t}/gate", rr.LineStrips3D([odom], colors=GATE_COLOUR, labels=label,
+                                             radii=0.01))
     put(rec, f"world/{t}/gate/prediction", rr.Points3D(
-        to_odom(rig, frame, [gate.center_xy_m]), colors=GATE_COLOUR, radii=0.05,
-        labels=f"{t} prediction ({step.state})"))
+        centre, colors=GATE_COLOUR, radii=0.05, labels=f"{t} prediction ({step.state})"))
+    # The robot-centred map (replay.rerun_follow) draws the same in 2D.
+    put(rec, f"follow/odom/{t}/gate", rr.LineStrips2D([odom[:, :2]], colors=GATE_COLOUR,
+                                                    labels=label, radii=0.015))
+    put(rec, f"follow/odom/{t}/gate/prediction", rr.Points2D(
+        centre[:, :2], colors=GATE_COLOUR, radii=0.05, labels=f"{t} prediction ({step.state})"))
     put(rec, f"lrf/{t}/gate", rr.LineStrips2D([_px(outline, lrf)], colors=GATE_COLOUR,
                                               labels=label))
 
@@ -119,10 +126,13 @@ def _log_people(put: Put, rec: rr.RecordingStream, t: str, frame: Frame, step: T
     if tracks:
         xy = [tr.xy_m for tr in tracks]
         style = _track_style(tracks)
-        put(rec, f"world/{t}/tracks", rr.Points3D(to_odom(rig, frame, xy), radii=0.08, **style))
+        odom = to_odom(rig, frame, xy)
+        put(rec, f"world/{t}/tracks", rr.Points3D(odom, radii=0.08, **style))
+        put(rec, f"follow/odom/{t}/tracks", rr.Points2D(odom[:, :2], radii=0.08, **style))
         put(rec, f"lrf/{t}/tracks", rr.Points2D(_px(xy, lrf), radii=5.0, **style))
     else:
         put(rec, f"world/{t}/tracks", rr.Points3D(np.zeros((0, 3))), empty=True)
+        put(rec, f"follow/odom/{t}/tracks", rr.Points2D(np.zeros((0, 2))), empty=True)
         put(rec, f"lrf/{t}/tracks", rr.Points2D(np.zeros((0, 2))), empty=True)
     why = step.candidates_why
     if why and len(why) == len(step.candidates_px):

@@ -53,7 +53,9 @@ def rrd(tmp_path_factory: pytest.TempPathFactory) -> Rrd:
 
 def test_fusion_logs_gate_tracks_and_reasons_under_its_name(rrd: Rrd) -> None:
     for p in ("world/fusion/gate", "world/fusion/gate/prediction", "world/fusion/tracks",
-              "lrf/fusion/gate", "lrf/fusion/tracks", "lrf/fusion/why"):
+              "lrf/fusion/gate", "lrf/fusion/tracks", "lrf/fusion/why",
+              "follow/odom/fusion/gate", "follow/odom/fusion/gate/prediction",
+              "follow/odom/fusion/tracks"):
         assert f"/{p}" in rrd.chunks, p
     # alg1's steps carry none of it, so it gets no such entities
     assert not [p for p in rrd.chunks if p.startswith(("/world/alg1/gate", "/lrf/alg1/why",
@@ -69,3 +71,5 @@ def test_gate_is_labelled_with_the_state_and_candidates_with_their_reason(rrd: R
     assert "gate (rho" in why or "other_track (rho" in why
     tracks = " ".join(str(v) for v in rrd.values("/world/fusion/tracks", "labels"))
     assert "#0 target" in tracks
+    on_map = " ".join(str(v) for v in rrd.values("/follow/odom/fusion/tracks", "labels"))
+    assert "#0 target" in on_map
