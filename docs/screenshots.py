@@ -1,24 +1,25 @@
 """Remake the viewer screenshots in docs/ from a Rerun recording (.rrd) of a replay.
 
-    python docs/screenshots.py RUN.rrd --at 23.1 --out docs/viewer.png --top-out docs/topdown.png
+    replay run recordings/03_hard_table_crossing -t alg1 -t fusion --out /tmp/shots
+    python docs/screenshots.py /tmp/shots/03_hard_table_crossing/replay.rrd --at 23.1 \
+        --out docs/viewer.png --top-out docs/topdown.png
 
 How it works: ``rerun --serve-web`` serves the .rrd and the web viewer, bound to 127.0.0.1 only;
 headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install replay[docs]``)
 opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
-is cut at the stamp (``rerun rrd split`` on the ``time`` timeline, seconds since the first scan)
-and served with a blueprint that plays once without looping; a key press starts it, so the
-cursor stops on the last frame before the cut (see :func:`prepare`). The viewer is done when two
-captures 5 s apart match.
+is cut at the stamp (every row after it on the ``time`` timeline, seconds since the first scan,
+is dropped; see :func:`cut`), so the last frame of the cut is the moment shown and the events
+panel lists only what happened until then. One-second key steps move the cursor past the end,
+where it stops. The viewer is done when two captures 5 s apart match.
 ``--top-out`` then maximises the top-down world view and saves the second picture. Nothing
 leaves the machine: Chromium runs with the network-free flags below and only talks to 127.0.0.1.
-
-The default .rrd comes from ``replay run recordings/03_hard_table_crossing -t alg1 -t mil``.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import signal
 import socket
@@ -133,37 +134,61 @@ def _rrd_tool(*args: str) -> None:
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
-    """The .rrd the viewer opens: ``rrd`` up to ``at_s`` with a blueprint that follows its end.
+def cut(rrd: Path, at_s: float, out: Path, drop: set[str]) -> Path:
+    """``rrd`` without the rows after ``at_s`` on the ``time`` timeline and without ``drop``.
 
-    1. ``rerun rrd split`` on the ``time`` timeline keeps what was logged before ``at_s``;
-    2. ``rerun rrd filter`` drops the crops and LRF_p images, which no picture shows;
-    3. ``rerun rrd merge`` adds the default layout, whose time panel plays once without
-       looping: started, it stops on the last frame.
+    Static rows stay; timed rows without the ``time`` timeline (the run's closing summary) go.
+    Rows are filtered one by one: ``rerun rrd split`` copies a chunk whose rows are not in time
+    order (the episode events, logged when a run closes) into both halves, and the viewer then
+    listed those events twice.
     """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from rerun.chunk import Chunk, RrdReader
+
+    from replay.blueprint import TIMELINES
+    from replay.rerun_log import APPLICATION_ID
+
+    timeline = TIMELINES[0]
+    end = pa.scalar(round(at_s * 1e9) + 1, pa.duration("ns"))
+
+    def keep(chunk: Chunk) -> list[Chunk]:
+        if str(chunk.entity_path) in drop:
+            return []
+        if chunk.is_static:
+            return [chunk]
+        if timeline not in chunk.timeline_names:
+            return []
+        batch = chunk.to_record_batch()
+        mask = pc.less(batch.column(timeline), end.cast(batch.schema.field(timeline).type))
+        if pc.all(mask).as_py():
+            return [chunk]
+        rows = batch.filter(mask)
+        return Chunk.from_record_batch(rows) if rows.num_rows else []
+
+    RrdReader(rrd).stream().flat_map(keep).write_rrd(
+        out, application_id=APPLICATION_ID, recording_id=f"screenshot-{at_s:g}s")
+    return out
+
+
+def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
+    """The .rrd the viewer opens: ``rrd`` up to ``at_s`` (:func:`cut`, without the crops and
+    LRF_p images, which no picture shows) merged (``rerun rrd merge``) with the default layout,
+    paused."""
     import rerun.blueprint as rrb
 
     from replay.blueprint import TIMELINES, default_blueprint
     from replay.rerun_log import APPLICATION_ID
 
     trackers = _trackers(rrd)
-    parts = tmp / "parts"
-    parts.mkdir()
-    _rrd_tool("split", "--output-dir", str(parts), "--timeline", TIMELINES[0],
-              "--time", str(round((at_s + 0.05) * 1e9)), str(rrd))
-    first = sorted(parts.glob("*_0ns__*.rrd"))
-    if not first:
-        raise SystemExit(f"{rrd}: nothing was logged before {at_s} s")
-    drop = [p for t in trackers for p in (f"/camera/{t}/c_p", f"/camera/{t}/c_tau",
-                                          f"/camera/{t}/sample", f"/lrf/{t}/patch")]
-    light = tmp / "light.rrd"
-    _rrd_tool("filter", *[a for p in drop for a in ("--drop-entity", p)], "-o", str(light),
-              str(first[0]))
+    drop = {p for t in trackers for p in (f"/camera/{t}/c_p", f"/camera/{t}/c_tau",
+                                          f"/camera/{t}/sample", f"/lrf/{t}/patch")}
+    light = cut(rrd, at_s, tmp / "light.rrd", drop)
     views = default_blueprint(trackers).root_container
     bp = rrb.Blueprint(views, rrb.BlueprintPanel(state="collapsed"),
                        rrb.SelectionPanel(state="collapsed"),
                        rrb.TimePanel(state="collapsed", timeline=TIMELINES[0], play_state="paused",
-                                     playback_speed=PLAY_SPEED, loop_mode="off"))
+                                     loop_mode="off"))
     rbl = tmp / "layout.rbl"
     bp.save(APPLICATION_ID, rbl)
     out = tmp / "shot.rrd"
@@ -171,12 +196,17 @@ def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
     return out
 
 
-#: Playback speed of the run to the cut (the web viewer plays in real time).
-PLAY_SPEED = 1.0
+def _to_end(page: object, at_s: float) -> None:
+    """Move the time cursor to the end of the cut: one-second steps (Shift + Right) past
+    ``at_s``; the cursor stops at the last frame."""
+    keyboard = page.keyboard  # type: ignore[attr-defined]
+    for _ in range(math.ceil(at_s) + 2):
+        keyboard.press("Shift+ArrowRight")
+        time.sleep(0.3)
 
 
 def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, width: int = 1440,
-          height: int = 810, load_s: float = 300.0, max_wait_s: float = 600.0) -> list[Path]:
+          height: int = 810, load_s: float = 30.0, max_wait_s: float = 600.0) -> list[Path]:
     """Save PNGs of the viewer showing ``rrd`` at ``at_s`` s on the ``time`` timeline.
 
     ``out`` is the default layout; ``top_out``, when given, the top-down view maximised (the
@@ -194,10 +224,8 @@ def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, wid
                 page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
                           timeout=120_000)
                 _settle(page, min_wait_s=load_s, max_wait_s=max_wait_s)  # loaded
-                # Play: with loop off the cursor runs to the end of the cut and stops there.
                 page.mouse.click(FOCUS_SPOT[0] * width, FOCUS_SPOT[1] * height)
-                page.keyboard.press("Space")
-                time.sleep(at_s / PLAY_SPEED + 30.0)
+                _to_end(page, at_s)
                 written.append(_save(_settle(page, min_wait_s=10.0, max_wait_s=max_wait_s),
                                      out))
                 if top_out is not None:
@@ -222,7 +250,7 @@ def _save(png: bytes, out: Path) -> Path:
     return _shrink(out)
 
 
-def _shrink(png: Path, max_bytes: int = 400_000) -> Path:
+def _shrink(png: Path, max_bytes: int = 290_000) -> Path:
     """Re-save as an 8-bit palette PNG when the screenshot is larger than ``max_bytes``."""
     if png.stat().st_size <= max_bytes:
         return png
@@ -244,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="also save the top-down world view, maximised, here")
     ap.add_argument("--width", type=int, default=1440)
     ap.add_argument("--height", type=int, default=810)
-    ap.add_argument("--load-s", type=float, default=300.0,
+    ap.add_argument("--load-s", type=float, default=30.0,
                     help="wait at least this long for the viewer to load the recording")
     ap.add_argument("--max-wait-s", type=float, default=600.0,
                     help="give up waiting for the viewer to settle after this long")

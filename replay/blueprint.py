@@ -111,7 +111,13 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         grid_columns=4,
         name="crops",
     )
-    events = rrb.TextLogView(name="events", origin="events")
+    # The body names the tracker; DEBUG (a tracker starts, camera re-inits) is noise here.
+    events = rrb.TextLogView(
+        name="events", origin="events",
+        columns=rrb.archetypes.TextLogColumns(text_log_columns=[
+            rrb.encodings.TextLogColumn("EntityPath", visible=False),
+            rrb.encodings.TextLogColumn("LogLevel"), rrb.encodings.TextLogColumn("Body")]),
+        rows=rrb.archetypes.TextLogRows(filter_by_log_level=["INFO", "WARN", "ERROR"]))
     legend = rrb.TextDocumentView(name="legend", origin="legend")
     return rrb.Blueprint(
         rrb.Horizontal(
