@@ -9,8 +9,8 @@ headless Chromium (Debian's ``chromium``, driven by playwright; ``pip install re
 opens the viewer, waits until it has drawn the data, and saves a PNG. The time cursor: the .rrd
 is cut at the stamp (every row after it on the ``time`` timeline, seconds since the first scan,
 is dropped; see :func:`cut`), so the last frame of the cut is the moment shown and the events
-panel lists only what happened until then. One-second key steps move the cursor past the end,
-where it stops. The viewer is done when two captures 5 s apart match.
+panel lists only what happened until then. The layout plays once without looping (Space
+starts it), so the cursor stops on that frame. The viewer is done when two captures 5 s apart match.
 ``--top-out`` then maximises the top-down world view and saves the second picture. Nothing
 leaves the machine: Chromium runs with the network-free flags below and only talks to 127.0.0.1.
 """
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import os
 import signal
 import socket
@@ -106,15 +105,20 @@ def _settle(page: object, *, min_wait_s: float, max_wait_s: float) -> bytes:
         time.sleep(5.0)
         png = _capture(page, below_px=TOP_BAR_PX)
         waited = time.monotonic() - t0
+        if WATCH_DIR is not None:
+            (WATCH_DIR / f"{time.strftime('%H%M%S')}.png").write_bytes(png)
         if (png == last and waited >= min_wait_s) or waited >= max_wait_s:
             return _capture(page)
         last = png
 
 
+#: Where every capture of :func:`_settle` is saved when set (``--watch DIR``): to follow a slow
+#: viewer.
+WATCH_DIR: Path | None = None
 #: Height of the viewer's top bar in CSS pixels.
 TOP_BAR_PX = 36
 #: A spot in the event log's empty lower part: a click there focuses the viewer, selects nothing.
-FOCUS_SPOT = (0.85, 0.4)
+FOCUS_SPOT = (0.85, 0.47)
 
 
 def _trackers(rrd: Path) -> list[str]:
@@ -134,8 +138,16 @@ def _rrd_tool(*args: str) -> None:
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+#: Entities whose whole history a picture shows (plots, the event log, trails); of every other
+#: entity only the last ``RECENT_S`` seconds before the cut are kept, which is all the viewer
+#: draws at the cursor and keeps the served file small.
+HISTORY = ("/metrics/", "/events/", "/world/path/", "/follow/odom/path/")
+RECENT_S = 2.0
+
+
 def cut(rrd: Path, at_s: float, out: Path, drop: set[str]) -> Path:
-    """``rrd`` without the rows after ``at_s`` on the ``time`` timeline and without ``drop``.
+    """``rrd`` without the rows after ``at_s`` on the ``time`` timeline and without ``drop``;
+    entities outside ``HISTORY`` keep only their last ``RECENT_S`` seconds.
 
     Static rows stay; timed rows without the ``time`` timeline (the run's closing summary) go.
     Rows are filtered one by one: ``rerun rrd split`` copies a chunk whose rows are not in time
@@ -151,16 +163,21 @@ def cut(rrd: Path, at_s: float, out: Path, drop: set[str]) -> Path:
 
     timeline = TIMELINES[0]
     end = pa.scalar(round(at_s * 1e9) + 1, pa.duration("ns"))
+    start = pa.scalar(round((at_s - RECENT_S) * 1e9), pa.duration("ns"))
 
     def keep(chunk: Chunk) -> list[Chunk]:
-        if str(chunk.entity_path) in drop:
+        path = str(chunk.entity_path)
+        if path in drop:
             return []
         if chunk.is_static:
             return [chunk]
         if timeline not in chunk.timeline_names:
             return []
         batch = chunk.to_record_batch()
-        mask = pc.less(batch.column(timeline), end.cast(batch.schema.field(timeline).type))
+        when, kind = batch.column(timeline), batch.schema.field(timeline).type
+        mask = pc.less(when, end.cast(kind))
+        if not path.startswith(HISTORY):
+            mask = pc.and_(mask, pc.greater_equal(when, start.cast(kind)))
         if pc.all(mask).as_py():
             return [chunk]
         rows = batch.filter(mask)
@@ -183,12 +200,16 @@ def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
     trackers = _trackers(rrd)
     drop = {p for t in trackers for p in (f"/camera/{t}/c_p", f"/camera/{t}/c_tau",
                                           f"/camera/{t}/sample", f"/lrf/{t}/patch")}
-    light = cut(rrd, at_s, tmp / "light.rrd", drop)
-    views = default_blueprint(trackers).root_container
+    light = cut(rrd, at_s, tmp / "cut.rrd", drop)
+    # Thousands of one-row chunks load slowly in the web viewer: compact them.
+    _rrd_tool("optimize", "-o", str(tmp / "light.rrd"), str(light))
+    light = tmp / "light.rrd"
+    # The decision tab under the images: the picture is about why a tracker chose what it did.
+    views = default_blueprint(trackers, lower_tab=1).root_container
     bp = rrb.Blueprint(views, rrb.BlueprintPanel(state="collapsed"),
                        rrb.SelectionPanel(state="collapsed"),
                        rrb.TimePanel(state="collapsed", timeline=TIMELINES[0], play_state="paused",
-                                     loop_mode="off"))
+                                     playback_speed=PLAY_SPEED, loop_mode="off"))
     rbl = tmp / "layout.rbl"
     bp.save(APPLICATION_ID, rbl)
     out = tmp / "shot.rrd"
@@ -196,17 +217,13 @@ def prepare(rrd: Path, at_s: float, tmp: Path) -> Path:
     return out
 
 
-def _to_end(page: object, at_s: float) -> None:
-    """Move the time cursor to the end of the cut: one-second steps (Shift + Right) past
-    ``at_s``; the cursor stops at the last frame."""
-    keyboard = page.keyboard  # type: ignore[attr-defined]
-    for _ in range(math.ceil(at_s) + 2):
-        keyboard.press("Shift+ArrowRight")
-        time.sleep(0.3)
+#: Playback speed of the run to the end of the cut. The viewer advances the cursor by at most
+#: a small step per drawn frame, so a slow software-rendered viewer plays slower than this.
+PLAY_SPEED = 10.0
 
 
-def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, width: int = 1440,
-          height: int = 810, load_s: float = 30.0, max_wait_s: float = 600.0) -> list[Path]:
+def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, width: int = 1600,
+          height: int = 900, load_s: float = 30.0, max_wait_s: float = 600.0) -> list[Path]:
     """Save PNGs of the viewer showing ``rrd`` at ``at_s`` s on the ``time`` timeline.
 
     ``out`` is the default layout; ``top_out``, when given, the top-down view maximised (the
@@ -224,8 +241,10 @@ def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, wid
                 page.goto(f"{web}?url={urllib.parse.quote(grpc, safe='')}", wait_until="load",
                           timeout=120_000)
                 _settle(page, min_wait_s=load_s, max_wait_s=max_wait_s)  # loaded
+                # Play: with loop off the cursor runs to the end of the cut and stops there.
                 page.mouse.click(FOCUS_SPOT[0] * width, FOCUS_SPOT[1] * height)
-                _to_end(page, at_s)
+                page.keyboard.press("Space")
+                time.sleep(at_s / PLAY_SPEED)
                 written.append(_save(_settle(page, min_wait_s=10.0, max_wait_s=max_wait_s),
                                      out))
                 if top_out is not None:
@@ -270,13 +289,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="PNG to write")
     ap.add_argument("--top-out", type=Path, default=None,
                     help="also save the top-down world view, maximised, here")
-    ap.add_argument("--width", type=int, default=1440)
-    ap.add_argument("--height", type=int, default=810)
+    ap.add_argument("--width", type=int, default=1600)
+    ap.add_argument("--height", type=int, default=900)
     ap.add_argument("--load-s", type=float, default=30.0,
                     help="wait at least this long for the viewer to load the recording")
     ap.add_argument("--max-wait-s", type=float, default=600.0,
                     help="give up waiting for the viewer to settle after this long")
+    ap.add_argument("--watch", type=Path, default=None,
+                    help="save every capture taken while waiting for the viewer here")
     args = ap.parse_args(argv)
+    global WATCH_DIR
+    WATCH_DIR = args.watch
+    if WATCH_DIR is not None:
+        WATCH_DIR.mkdir(parents=True, exist_ok=True)
     if not args.rrd.is_file():
         print(f"{args.rrd}: no such .rrd file", file=sys.stderr)
         return 2

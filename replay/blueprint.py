@@ -48,8 +48,10 @@ def _always(timeline: str) -> rr.VisibleTimeRange:
 
 
 def default_blueprint(trackers: Sequence[str], *, live: bool = False,
-                      lrf_n: int = 500) -> rrb.Blueprint:
+                      lrf_n: int = 500, lower_tab: int = 0) -> rrb.Blueprint:
     """The default layout for a run of ``trackers`` over an ``lrf_n`` x ``lrf_n`` LRF_img.
+
+    ``lower_tab`` is the tab shown under the images: 0 rho, 1 decision, 2 features, 3 error.
 
     A live viewer follows the newest frame; a file opens paused at the start for scrubbing.
     The LRF view is framed on LRF_img: search candidates around objects beyond the square
@@ -123,7 +125,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Horizontal(lrf, camera, column_shares=[1.0, 1.2]),
-                rrb.Tabs(rho, decision, features, error, active_tab=0),
+                rrb.Tabs(rho, decision, features, error, active_tab=lower_tab),
                 row_shares=[3.0, 2.0],
             ),
             rrb.Vertical(
@@ -131,7 +133,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
                 rrb.Tabs(top, world, crops, legend, active_tab=0),
                 row_shares=[1.0, 1.0],
             ),
-            column_shares=[3.0, 1.3],
+            column_shares=[3.0, 1.6],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),

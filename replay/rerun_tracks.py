@@ -111,11 +111,12 @@ def _log_gate(put: Put, rec: rr.RecordingStream, t: str, frame: Frame, step: Tra
                                              radii=0.01))
     put(rec, f"world/{t}/gate/prediction", rr.Points3D(
         centre, colors=GATE_COLOUR, radii=0.05, labels=f"{t} prediction ({step.state})"))
-    # The robot-centred map (replay.rerun_follow) draws the same in 2D.
+    # The robot-centred map (replay.rerun_follow) draws the same in 2D, labels on hover only.
     put(rec, f"follow/odom/{t}/gate", rr.LineStrips2D([odom[:, :2]], colors=GATE_COLOUR,
-                                                    labels=label, radii=0.015))
+                                                    labels=label, show_labels=False, radii=0.015))
     put(rec, f"follow/odom/{t}/gate/prediction", rr.Points2D(
-        centre[:, :2], colors=GATE_COLOUR, radii=0.05, labels=f"{t} prediction ({step.state})"))
+        centre[:, :2], colors=GATE_COLOUR, radii=0.05, labels=f"{t} prediction ({step.state})",
+        show_labels=False))
     put(rec, f"lrf/{t}/gate", rr.LineStrips2D([_px(outline, lrf)], colors=GATE_COLOUR,
                                               labels=label))
 
