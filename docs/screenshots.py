@@ -253,7 +253,7 @@ def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, wid
                     page.mouse.click(MAXIMISE_TOP[0] * width, MAXIMISE_TOP[1] * height)
                     page.mouse.move(FOCUS_SPOT[0] * width, 0.2 * height)
                     written.append(_save(_settle(page, min_wait_s=10.0,
-                                                 max_wait_s=max_wait_s), top_out))
+                                                 max_wait_s=max_wait_s), top_out, square=True))
             finally:
                 browser.close()
     return written
@@ -263,9 +263,20 @@ def shoot(rrd: Path, at_s: float, out: Path, *, top_out: Path | None = None, wid
 MAXIMISE_TOP = (0.987, 0.522)
 
 
-def _save(png: bytes, out: Path) -> Path:
+def _save(png: bytes, out: Path, *, square: bool = False) -> Path:
+    """Write ``png``; ``square`` keeps only a centred square below the top bar (the top-down
+    window is square, the rest of a maximised view is empty floor)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
+    if square:
+        from PIL import Image
+
+        with Image.open(out) as img:
+            w, h = img.size
+            side = h - 2 * TOP_BAR_PX
+            left = (w - side) // 2
+            box = img.crop((left, TOP_BAR_PX, left + side, TOP_BAR_PX + side))
+        box.save(out, optimize=True)
     return _shrink(out)
 
 

@@ -1,8 +1,9 @@
 """The default Rerun blueprint, built in one place (DESIGN 9).
 
 The layout follows the paper's Fig. 2b: LRF_img beside the camera image, rho below them, and the
-event log at the side. Features, error and the decision panel are tabs beside rho; the top-down
-world view, the 3D world, the crops and the legend are tabs under the events.
+event log at the side. Features, error and the decision panel (tables, and bars of truth -
+chosen) are tabs beside rho; the top-down world view, the 3D world, the crops and the legend are
+tabs under the events.
 Entity paths come from ``replay.rerun_log``; this module only arranges views over them.
 
 The top-down view is a 2D view of the robot-centred map ``follow/`` (replay.rerun_follow): the
@@ -51,7 +52,8 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
                       lrf_n: int = 500, lower_tab: int = 0) -> rrb.Blueprint:
     """The default layout for a run of ``trackers`` over an ``lrf_n`` x ``lrf_n`` LRF_img.
 
-    ``lower_tab`` is the tab shown under the images: 0 rho, 1 decision, 2 features, 3 error.
+    ``lower_tab`` is the tab shown under the images: 0 rho, 1 decision (tables), 2 truth -
+    chosen (bars), 3 features, 4 error.
 
     A live viewer follows the newest frame; a file opens paused at the start for scrubbing.
     The LRF view is framed on LRF_img: search candidates around objects beyond the square
@@ -92,12 +94,14 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
                               for p in paths}
     world = rrb.Spatial3DView(name="world 3D", origin="world", overrides=dict(trails))
     top = top_down_view(ts)
-    decision = rrb.Grid(
+    decision = rrb.Horizontal(
         *[rrb.TextDocumentView(name=f"{t} decision", origin=f"decision/{t}/table") for t in ts],
+        name="decision",
+    )
+    bars = rrb.Horizontal(
         *[rrb.BarChartView(name=f"{t} truth - chosen, n0..n7",
                            origin=f"decision/{t}/truth_minus_chosen") for t in ts],
-        grid_columns=max(1, len(ts)),
-        name="decision",
+        name="truth - chosen",
     )
     crops = rrb.Grid(
         *[
@@ -125,7 +129,7 @@ def default_blueprint(trackers: Sequence[str], *, live: bool = False,
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Horizontal(lrf, camera, column_shares=[1.0, 1.2]),
-                rrb.Tabs(rho, decision, features, error, active_tab=lower_tab),
+                rrb.Tabs(rho, decision, bars, features, error, active_tab=lower_tab),
                 row_shares=[3.0, 2.0],
             ),
             rrb.Vertical(
@@ -155,4 +159,6 @@ def top_down_view(trackers: Sequence[str]) -> rrb.Spatial2DView:
         origin=ROOT,
         overrides=trails,
         visual_bounds=rrb.VisualBounds2D(x_range=(x0, x1), y_range=(y0, y1)),
+        # dark like LRF_img and the 3D view, whose colours (white robot, grey scan) it shares
+        background=rrb.archetypes.Background(kind="SolidColor", color=(24, 24, 24)),
     )
