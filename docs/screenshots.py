@@ -115,8 +115,11 @@ def _settle(page: object, *, min_wait_s: float, max_wait_s: float) -> bytes:
 #: Where every capture of :func:`_settle` is saved when set (``--watch DIR``): to follow a slow
 #: viewer.
 WATCH_DIR: Path | None = None
-#: Height of the viewer's top bar in CSS pixels.
+#: Height of the viewer's top bar, of a view's title row and of the collapsed time panel in CSS
+#: pixels.
 TOP_BAR_PX = 36
+VIEW_TITLE_PX = 28
+TIME_PANEL_PX = 30
 #: A spot in the event log's empty lower part: a click there focuses the viewer, selects nothing.
 FOCUS_SPOT = (0.85, 0.47)
 
@@ -264,8 +267,8 @@ MAXIMISE_TOP = (0.987, 0.522)
 
 
 def _save(png: bytes, out: Path, *, square: bool = False) -> Path:
-    """Write ``png``; ``square`` keeps only a centred square below the top bar (the top-down
-    window is square, the rest of a maximised view is empty floor)."""
+    """Write ``png``; ``square`` keeps only the centred square of a maximised view's drawing
+    area (the top-down window is square; the rest is empty floor)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
     if square:
@@ -273,9 +276,10 @@ def _save(png: bytes, out: Path, *, square: bool = False) -> Path:
 
         with Image.open(out) as img:
             w, h = img.size
-            side = h - 2 * TOP_BAR_PX
+            top = TOP_BAR_PX + VIEW_TITLE_PX
+            side = h - top - TIME_PANEL_PX
             left = (w - side) // 2
-            box = img.crop((left, TOP_BAR_PX, left + side, TOP_BAR_PX + side))
+            box = img.crop((left, top, left + side, top + side))
         box.save(out, optimize=True)
     return _shrink(out)
 
