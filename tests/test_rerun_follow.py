@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -46,15 +49,21 @@ def _curve() -> list[tuple[Frame, dict[str, ScoredStep]]]:
     return out
 
 
-@pytest.fixture(scope="module")
-def rrd(tmp_path_factory: pytest.TempPathFactory) -> Rrd:
-    path = tmp_path_factory.mktemp("follow") / "replay.rrd"
+def write_rrd(path: Path, frames: Sequence[tuple[Frame, dict[str, ScoredStep]]],
+              summary: Mapping[str, Any]) -> Path:
+    """A run of ``frames`` (test_rerun_log's trackers and rig) logged to ``path``."""
     sink = RerunSink(rrd_path=path)
     sink.open(_meta())
-    for frame, steps in _curve():
+    for frame, steps in frames:
         sink.frame(frame, steps)
-    sink.close({"trackers": {}})
-    return Rrd(path)
+    sink.close(summary)
+    return path
+
+
+@pytest.fixture(scope="module")
+def rrd(tmp_path_factory: pytest.TempPathFactory) -> Rrd:
+    return Rrd(write_rrd(tmp_path_factory.mktemp("follow") / "replay.rrd", _curve(),
+                         {"trackers": {}}))
 
 
 def _transforms(rrd: Rrd) -> dict[int, tuple[np.ndarray, np.ndarray]]:

@@ -9,10 +9,10 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
-from test_rerun_log import DT_NS, FP_EPISODE, T0_NS, Rrd, _frames, _meta
+from test_rerun_follow import write_rrd
+from test_rerun_log import DT_NS, FP_EPISODE, T0_NS, Rrd, _frames
 
 from replay.attribution import Episode
-from replay.rerun_log import RerunSink
 
 SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "screenshots.py"
 #: Logged when the run closes, not in time order: a loss from frame 3, then the FP at frame 1.
@@ -34,13 +34,8 @@ def _script() -> ModuleType:
 
 @pytest.fixture(scope="module")
 def rrd(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("shots") / "replay.rrd"
-    sink = RerunSink(rrd_path=path)
-    sink.open(_meta())
-    for frame, steps in _frames():
-        sink.frame(frame, steps)
-    sink.close({"trackers": {"alg1": {"episodes": [LOST.to_dict(), FP.to_dict()]}}})
-    return path
+    return write_rrd(tmp_path_factory.mktemp("shots") / "replay.rrd", _frames(),
+                     {"trackers": {"alg1": {"episodes": [LOST.to_dict(), FP.to_dict()]}}})
 
 
 def _texts(r: Rrd, entity: str) -> list[tuple[float, str]]:
