@@ -74,51 +74,79 @@ class LegClusters:
         points_xy_m: list of (n_k, 2) laser-frame points of each cluster.
         centroids_xy_m: (M, 2) mean point of each cluster.
         labels: (B,) cluster number of every beam of the scan, -1 for beams in no kept cluster.
+        all_beams: the ``beams`` of every cluster one after the other (``beams`` are views of it).
+        all_points_xy_m: the ``points_xy_m`` one after the other, likewise.
+        sizes: (M,) number of points of each cluster.
     """
 
     beams: tuple[IntArray, ...]
     points_xy_m: tuple[FloatArray, ...]
     centroids_xy_m: FloatArray
     labels: IntArray
+    all_beams: IntArray
+    all_points_xy_m: FloatArray
+    sizes: IntArray
 
     def __len__(self) -> int:
         return len(self.beams)
 
 
+def _no_clusters(n_beams: int) -> LegClusters:
+    return LegClusters((), (), np.zeros((0, 2)), np.full(n_beams, -1, dtype=np.int64),
+                       np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+
+
+def _pair_sums(values: FloatArray, seg: IntArray, m: int) -> FloatArray:
+    """Per-segment sums of every column of the (N, k) ``values``: one ``bincount`` over the
+    flattened matrix, so each sum adds its rows in order, exactly as a ``bincount`` per column."""
+    k = values.shape[1]
+    idx = (seg[:, None] * k + np.arange(k)).ravel()
+    return np.bincount(idx, weights=values.ravel(), minlength=m * k).reshape(m, k)
+
+
 def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: int,
-                 max_range_m: float) -> LegClusters:
+                 max_range_m: float, points_xy: FloatArray | None = None) -> LegClusters:
     """Group the valid returns of ``scan``: a point joins a cluster when it is closer than
     ``join_m`` to one of its points among the next ``window_beams`` valid returns (a breadth-first
     search over neighbouring beams, run as connected components). Clusters with fewer than
     ``min_points`` points or whose centroid is farther than ``max_range_m`` are dropped.
-    Cluster numbers follow the first beam of each cluster."""
+    Cluster numbers follow the first beam of each cluster. ``points_xy`` may give the points
+    of the valid beams (``scan.points_xy[scan.valid]``) when the caller has them already."""
     beams = np.flatnonzero(scan.valid)
-    labels_all = np.full(scan.ranges_m.size, -1, dtype=np.int64)
     if len(beams) == 0:
-        return LegClusters((), (), np.zeros((0, 2)), labels_all)
-    pts = scan.points_xy[beams]
-    len(beams)
-    comp = _components(pts, join_m, max(1, window_beams))
+        return _no_clusters(scan.ranges_m.size)
+    pts = scan.points_xy[beams] if points_xy is None else points_xy
+    comp, ordered = _components(pts, join_m, max(1, window_beams))
     sizes = np.bincount(comp)
-    cx = np.bincount(comp, weights=pts[:, 0]) / sizes
-    cy = np.bincount(comp, weights=pts[:, 1]) / sizes
+    sums = _pair_sums(pts, comp, len(sizes))
+    cx = sums[:, 0] / sizes
+    cy = sums[:, 1] / sizes
     keep = (sizes >= min_points) & (np.hypot(cx, cy) <= max_range_m)
     kept = np.flatnonzero(keep)
-    order = np.argsort(comp, kind="stable")
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    out_b, out_p = [], []
-    for new, k in enumerate(kept):
-        members = order[bounds[k]:bounds[k + 1]]
-        out_b.append(beams[members])
-        out_p.append(pts[members])
-        labels_all[beams[members]] = new
-    cents = np.stack([cx[kept], cy[kept]], axis=1) if len(kept) else np.zeros((0, 2))
-    return LegClusters(tuple(out_b), tuple(out_p), cents, labels_all)
+    new = np.full(len(sizes), -1, dtype=np.int64)
+    new[kept] = np.arange(len(kept))
+    labels_all = np.full(scan.ranges_m.size, -1, dtype=np.int64)
+    labels_all[beams] = new[comp]
+    if len(kept) == 0:
+        return LegClusters((), (), np.zeros((0, 2)), labels_all, np.zeros(0, dtype=np.int64),
+                           np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+    # the points grouped by cluster, each cluster's in beam order (a stable sort by component)
+    order = None if ordered else np.argsort(comp, kind="stable")
+    member = keep[comp] if order is None else keep[comp[order]]
+    sel = np.flatnonzero(member) if order is None else order[member]
+    all_b, all_p = beams[sel], pts[sel]
+    n = sizes[kept]
+    bounds = np.concatenate([[0], np.cumsum(n)]).tolist()
+    cuts = list(zip(bounds[:-1], bounds[1:], strict=True))
+    cents = np.stack([cx[kept], cy[kept]], axis=1)
+    return LegClusters(tuple(all_b[a:b] for a, b in cuts), tuple(all_p[a:b] for a, b in cuts),
+                       cents, labels_all, all_b, all_p, n)
 
 
-def _components(pts: FloatArray, join_m: float, window: int) -> IntArray:
+def _components(pts: FloatArray, join_m: float, window: int) -> tuple[IntArray, bool]:
     """Connected components of the points linked to any of the next ``window`` points closer
-    than ``join_m``, numbered 0.. in order of their first point.
+    than ``join_m``, numbered 0.. in order of their first point; and whether the numbers never
+    decrease along the points (every component one run of consecutive points).
 
     Links to the next point make runs (a cumulative sum); the few longer links, over a stray
     point, then merge runs with a small union-find.
@@ -146,10 +174,11 @@ def _components(pts: FloatArray, join_m: float, window: int) -> IntArray:
                 parent[max(a, b)] = min(a, b)
                 merged = True
     if not merged:
-        return run
+        return run, True
     # a root is the lowest run of its component, so sorted roots follow the first points
     roots = np.array([root(r) for r in range(len(parent))], dtype=np.int64)
-    return np.asarray(np.searchsorted(np.unique(roots), roots)[run], dtype=np.int64)
+    comp = np.asarray(np.searchsorted(np.unique(roots), roots)[run], dtype=np.int64)
+    return comp, bool(np.all(comp[1:] >= comp[:-1]))
 
 
 def _circle_fit(pts: FloatArray, linearity: float) -> tuple[float, float]:
@@ -227,78 +256,98 @@ def occlusion_flags(scan: Scan, beams: IntArray) -> tuple[bool, bool]:
     return right, left
 
 
-def _seg_sum(values: FloatArray, seg: IntArray, m: int) -> FloatArray:
-    return np.asarray(np.bincount(seg, weights=values, minlength=m), dtype=np.float64)
-
-
-def _seg_median(v: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> FloatArray:
-    """The median of ``v`` within each segment (points grouped by ``seg`` in order)."""
-    order = np.lexsort((v, seg))
-    sv = v[order]
-    return (sv[starts + (n - 1) // 2] + sv[starts + n // 2]) / 2.0
-
-
 def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     """(M, N_FEATURES) features of every kept cluster of ``scan``, all clusters at once.
 
     The same values as :func:`cluster_features` per cluster (a test checks it), computed with
-    segment sums so the cost hardly grows with the number of clusters.
+    segment sums so the cost hardly grows with the number of clusters. The per-point terms go
+    into three matrices, each summed per cluster by one ``bincount`` (rows in order): the
+    first needs nothing, the second the means, medians and mean steps, the third the circles.
+    Terms of points where they are undefined (the step after a cluster's last point, the
+    interior terms at its ends) are 0, which leaves every sum as it would be without them.
     """
     m = len(clusters)
     out = np.zeros((m, N_FEATURES), dtype=np.float64)
     if m == 0:
         return out
-    n = np.array([len(b) for b in clusters.beams], dtype=np.int64)
-    p = np.concatenate(clusters.points_xy_m)
-    beams = np.concatenate(clusters.beams)
+    n = clusters.sizes
+    p = clusters.all_points_xy_m
+    beams = clusters.all_beams
+    n_pts = len(p)
     seg = np.repeat(np.arange(m), n)
     starts = np.concatenate([[0], np.cumsum(n)[:-1]])
     ends = starts + n - 1
     nf = n.astype(np.float64)
-    x, y = p[:, 0], p[:, 1]
-    mean = np.column_stack([_seg_sum(x, seg, m), _seg_sum(y, seg, m)]) / nf[:, None]
-    dev = p - mean[seg]
-    out[:, 0] = nf
-    ss = _seg_sum((dev * dev).sum(axis=1), seg, m)
-    out[:, 1] = np.sqrt(np.divide(ss, nf - 1, out=np.zeros(m), where=n > 1))
-    med = np.column_stack([_seg_median(x, seg, starts, n), _seg_median(y, seg, starts, n)])
-    out[:, 2] = _seg_sum(np.hypot(*(p - med[seg]).T), seg, m) / nf
-    out[:, 3] = np.hypot(*(p[ends] - p[starts]).T)
-    sxx = _seg_sum(dev[:, 0] ** 2, seg, m)
-    syy = _seg_sum(dev[:, 1] ** 2, seg, m)
-    sxy = _seg_sum(dev[:, 0] * dev[:, 1], seg, m)
-    lam = (sxx + syy) / 2.0 - np.sqrt(((sxx - syy) / 2.0) ** 2 + sxy**2)
-    linearity = np.where(n > 2, np.maximum(lam, 0.0), 0.0)
-    out[:, 4] = linearity
-    out[:, 5], out[:, 6] = _circle_fits(dev, seg, m, n, linearity)
-    same = seg[1:] == seg[:-1]
-    steps = np.hypot(*(p[1:] - p[:-1]).T)[same]
-    sseg = seg[1:][same]
-    length = _seg_sum(steps, sseg, m)
-    out[:, 7] = length
-    mean_step = np.divide(length, nf - 1, out=np.zeros(m), where=n > 1)
-    var_step = np.divide(_seg_sum((steps - mean_step[sseg]) ** 2, sseg, m), nf - 1,
-                         out=np.zeros(m), where=n > 1)
-    out[:, 8] = np.where(n > 2, np.sqrt(var_step), 0.0)
-    inner = np.flatnonzero((seg[1:-1] == seg[:-2]) & (seg[1:-1] == seg[2:])) + 1
-    if len(inner):
-        iseg = seg[inner]
-        prev, here, nxt = p[inner - 1], p[inner], p[inner + 1]
-        a = np.hypot(*(here - prev).T)
-        b = np.hypot(*(nxt - here).T)
-        c = np.hypot(*(nxt - prev).T)
-        area2 = np.abs((here[:, 0] - prev[:, 0]) * (nxt[:, 1] - prev[:, 1])
-                       - (here[:, 1] - prev[:, 1]) * (nxt[:, 0] - prev[:, 0]))
+    more = n > 1
+    three = n > 2
+    n_in = np.maximum(nf - 2, 1.0)
+
+    # pass 1: x, y, the step to the next point, curvature, turning angle, inscribed angle
+    w1 = np.zeros((n_pts, 6))
+    w1[:, :2] = p
+    d = p[1:] - p[:-1]
+    steps = np.hypot(d[:, 0], d[:, 1])
+    w1[:-1, 2] = steps
+    if n_pts >= 3:
+        d2 = p[2:] - p[:-2]
+        a, b = steps[:-1], steps[1:]
+        c = np.hypot(d2[:, 0], d2[:, 1])
+        area2 = np.abs(d[:-1, 0] * d2[:, 1] - d[:-1, 1] * d2[:, 0])
         denom = a * b * c
-        k = np.divide(2.0 * area2, denom, out=np.zeros_like(denom), where=denom > 1e-12)
-        n_in = np.maximum(nf - 2, 1.0)
-        out[:, 9] = _seg_sum(k, iseg, m) / n_in
-        out[:, 10] = _seg_sum(_angle_between(here - prev, nxt - here), iseg, m) / n_in
-        ins = _angle_between(p[starts[iseg]] - here, p[ends[iseg]] - here)
-        ins_mean = _seg_sum(ins, iseg, m) / n_in
-        out[:, 11] = np.where(n > 2, ins_mean, 0.0)
-        out[:, 12] = np.where(n > 2, np.sqrt(_seg_sum((ins - ins_mean[iseg]) ** 2, iseg, m)
-                                             / n_in), 0.0)
+        # 4 A / (abc) with A = area2 / 2
+        w1[1:-1, 3] = np.divide(2.0 * area2, denom, out=np.zeros_like(denom),
+                                where=denom > 1e-12)
+        w1[1:-1, 4] = _angle_between(d[:-1], d[1:])
+        here = p[1:-1]
+        iseg = seg[1:-1]
+        w1[1:-1, 5] = _angle_between(p[starts[iseg]] - here, p[ends[iseg]] - here)
+        w1[starts, 3:] = 0.0
+        w1[ends, 3:] = 0.0
+    w1[ends, 2] = 0.0
+    s1 = _pair_sums(w1, seg, m)
+    mean = s1[:, :2] / nf[:, None]
+    length = s1[:, 2]
+    mean_step = np.divide(length, nf - 1, out=np.zeros(m), where=more)
+    ins_mean = s1[:, 5] / n_in
+
+    # pass 2: deviations from the mean and the median, the circle fit's sums, the spreads of
+    # the steps and of the inscribed angles
+    dev = p - mean[seg]
+    sq = dev * dev
+    u, v = dev[:, 0], dev[:, 1]
+    rhs = -(sq[:, 0] + sq[:, 1])
+    w2 = np.empty((n_pts, 12))
+    w2[:, 0] = sq[:, 0] + sq[:, 1]
+    w2[:, 1] = np.hypot(*(p - _medians(p, seg, starts, n)[seg]).T)
+    w2[:, 2:4] = sq
+    w2[:, 4] = u * v
+    w2[:, 5:7] = dev
+    w2[:, 7] = u * rhs
+    w2[:, 8] = v * rhs
+    w2[:, 9] = rhs
+    w2[:-1, 10] = (steps - mean_step[seg[:-1]]) ** 2
+    w2[ends, 10] = 0.0
+    w2[:, 11] = (w1[:, 5] - ins_mean[seg]) ** 2
+    w2[starts, 11] = 0.0
+    w2[ends, 11] = 0.0
+    s2 = _pair_sums(w2, seg, m)
+
+    out[:, 0] = nf
+    out[:, 1] = np.sqrt(np.divide(s2[:, 0], nf - 1, out=np.zeros(m), where=more))
+    out[:, 2] = s2[:, 1] / nf
+    out[:, 3] = np.hypot(*(p[ends] - p[starts]).T)
+    sxx, syy, sxy = s2[:, 2], s2[:, 3], s2[:, 4]
+    lam = (sxx + syy) / 2.0 - np.sqrt(((sxx - syy) / 2.0) ** 2 + sxy**2)
+    linearity = np.where(three, np.maximum(lam, 0.0), 0.0)
+    out[:, 4] = linearity
+    out[:, 5], out[:, 6] = _circle_fits(u, v, seg, m, nf, s2, linearity)
+    out[:, 7] = length
+    var_step = np.divide(s2[:, 10], nf - 1, out=np.zeros(m), where=more)
+    out[:, 8] = np.where(three, np.sqrt(var_step), 0.0)
+    out[:, 9] = s1[:, 3] / n_in
+    out[:, 10] = s1[:, 4] / n_in
+    out[:, 11] = np.where(three, ins_mean, 0.0)
+    out[:, 12] = np.where(three, np.sqrt(s2[:, 11] / n_in), 0.0)
     out[:, 13] = np.hypot(mean[:, 0], mean[:, 1])
     out[:, 14] = out[:, 13] / nf
     r = scan.ranges_m
@@ -311,21 +360,32 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     return out
 
 
-def _circle_fits(dev: FloatArray, seg: IntArray, m: int, n: IntArray,
-                 linearity: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Kasa fits of every cluster at once, on points centred on their mean (better conditioned;
-    the circle is the same). Degenerate systems (collinear points, n < 3) get the cap."""
-    u, v = dev[:, 0], dev[:, 1]
-    cols = (u, v, np.ones_like(u))
+def _medians(p: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> FloatArray:
+    """(M, 2) coordinate-wise median of each segment's points: x and y sorted in one go."""
+    m, n_pts = len(n), len(p)
+    vals = np.concatenate([p[:, 0], p[:, 1]])
+    order = np.lexsort((vals, np.concatenate([seg, seg + m])))
+    sv = vals[order]
+    lo, hi = starts + (n - 1) // 2, starts + n // 2
+    return np.column_stack([(sv[lo] + sv[hi]) / 2.0, (sv[n_pts + lo] + sv[n_pts + hi]) / 2.0])
+
+
+def _circle_fits(u: FloatArray, v: FloatArray, seg: IntArray, m: int, nf: FloatArray,
+                 s2: FloatArray, linearity: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Kasa fits of every cluster at once, on points (u, v) centred on their mean (better
+    conditioned; the circle is the same), from the sums of pass 2 of :func:`scan_features`.
+    Degenerate systems (collinear points, n < 3) get the cap."""
     ata = np.empty((m, 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            ata[:, i, j] = ata[:, j, i] = _seg_sum(cols[i] * cols[j], seg, m)
-    rhs = -(u * u + v * v)
-    atb = np.stack([_seg_sum(col * rhs, seg, m) for col in cols], axis=1)
+    ata[:, 0, 0] = s2[:, 2]
+    ata[:, 1, 1] = s2[:, 3]
+    ata[:, 0, 1] = ata[:, 1, 0] = s2[:, 4]
+    ata[:, 0, 2] = ata[:, 2, 0] = s2[:, 5]
+    ata[:, 1, 2] = ata[:, 2, 1] = s2[:, 6]
+    ata[:, 2, 2] = nf
+    atb = s2[:, 7:10]
     det = np.linalg.det(ata)
     scale = np.trace(ata, axis1=1, axis2=2) ** 3
-    ok = (n >= 3) & np.isfinite(det) & (det > 1e-12 * np.maximum(scale, 1e-300))
+    ok = (nf >= 3) & np.isfinite(det) & (det > 1e-12 * np.maximum(scale, 1e-300))
     safe = np.where(ok[:, None, None], ata, np.eye(3))
     sol = np.linalg.solve(safe, atb[:, :, None])[:, :, 0]
     uc, vc = -sol[:, 0] / 2.0, -sol[:, 1] / 2.0
@@ -333,5 +393,5 @@ def _circle_fits(dev: FloatArray, seg: IntArray, m: int, n: IntArray,
     ok &= np.isfinite(r2) & (r2 > 0) & (r2 <= RADIUS_CAP_M**2)
     radius = np.where(ok, np.sqrt(np.where(ok, r2, 1.0)), RADIUS_CAP_M)
     res = radius[seg] - np.hypot(u - uc[seg], v - vc[seg])
-    circ = np.where(ok, _seg_sum(res * res, seg, m), linearity)
+    circ = np.where(ok, np.bincount(seg, weights=res * res, minlength=m), linearity)
     return circ, radius
