@@ -10,7 +10,7 @@ level per numpy step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +36,8 @@ class LegForest:
     roots: npt.NDArray[np.int32]
     n_features: int
     max_depth: int
+    #: The walking tables of :meth:`predict` (made on first use).
+    _tables: list[np.ndarray] = field(default_factory=list, repr=False)
 
     @staticmethod
     def from_arrays(arrays: dict[str, np.ndarray], n_features: int) -> LegForest:
@@ -71,21 +73,38 @@ class LegForest:
         return LegForest(feature, a["threshold"], a["left"], a["right"], a["value"], a["roots"],
                          n_features, int(depth.max()) + 1)
 
+    def _walk_tables(self) -> list[np.ndarray]:
+        """Per slot ``2 i + g`` (node i, test result g = 1 when ``x[feature[i]] <= threshold[i]``):
+        the node's feature and threshold, the slot ``2 c`` of the child c it goes to (left for 1,
+        right for 0; a leaf is its own child), and the node's leaf value."""
+        if not self._tables:
+            n = len(self.feature)
+            ids = np.arange(n)
+            leaf = self.left < 0
+            child = np.empty(2 * n, dtype=np.int64)
+            child[0::2] = 2 * np.where(leaf, ids, self.right)
+            child[1::2] = 2 * np.where(leaf, ids, self.left)
+            self._tables[:] = [np.repeat(self.feature.astype(np.int64), 2),
+                               np.repeat(self.threshold, 2), child, np.repeat(self.value, 2)]
+        return self._tables
+
     def predict(self, x: FloatArray) -> FloatArray:
-        """P(leg) of each row of the (M, n_features) feature matrix ``x``."""
+        """P(leg) of each row of the (M, n_features) feature matrix ``x``.
+
+        A walker of row r stands on the even slot ``s = 2 i`` of node i and moves to
+        ``child[s + (x_r[feature[s]] <= threshold[s])]``; after ``max_depth - 1`` moves every
+        walker stands on a leaf (a leaf's slots lead to itself).
+        """
         # scikit-learn compares float32 features with float64 thresholds: do the same
         xs = np.asarray(x, dtype=np.float64).reshape(-1, self.n_features)
         xs = xs.astype(np.float32).astype(np.float64)
         m = len(xs)
         if m == 0:
             return np.zeros(0, dtype=np.float64)
-        node = np.broadcast_to(self.roots, (m, len(self.roots))).copy()
-        rows = np.arange(m)[:, None]
-        for _ in range(self.max_depth):
-            left = self.left[node]
-            inner = left >= 0
-            if not inner.any():
-                break
-            go_left = xs[rows, self.feature[node]] <= self.threshold[node]
-            node = np.where(inner, np.where(go_left, left, self.right[node]), node)
-        return np.asarray(self.value[node].mean(axis=1), dtype=np.float64)
+        feature, threshold, child, value = self._walk_tables()
+        flat = xs.reshape(-1)
+        row = (self.n_features * np.arange(m))[:, None]
+        slot = np.repeat(2 * self.roots.astype(np.int64)[None, :], m, axis=0)
+        for _ in range(self.max_depth - 1):
+            slot = child[slot + (flat[row + feature[slot]] <= threshold[slot])]
+        return np.asarray(value[slot].mean(axis=1), dtype=np.float64)
