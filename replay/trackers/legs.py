@@ -84,7 +84,7 @@ from replay.lrf_image import laser_to_px, round_px
 from replay.rig import Rig
 from replay.trackers.base import Event, PersonTrack, State, TrackStep, register
 from replay.trackers.leg_features import LegClusters, cluster_legs, scan_features
-from replay.types import FloatArray, Frame
+from replay.types import FloatArray, Frame, Scan
 
 IntArray = npt.NDArray[np.int64]
 _BIG = 1e9
@@ -245,34 +245,57 @@ class LegsTracker:
         self._ever = False
         r = config.meas_std_m**2
         self._r = np.diag([r, r])
+        self._laser_affine: tuple[FloatArray, FloatArray] | None = None
+        self._a = self._a_inv = np.eye(2)
+        self._b = np.zeros(2)
+        self._cos_yaw, self._sin_yaw = 1.0, 0.0
+        self._kalman_dt: float | None = None
+        self._trig: tuple[float, float, int, FloatArray, FloatArray] | None = None
 
     # ------------------------------------------------------------------ frames
 
-    def _to_odom(self, frame: Frame, xy_laser: FloatArray) -> FloatArray:
-        base = self._rig.laser_to_base(xy_laser)[:, :2]
-        return frame.pose.to_odom(base) if frame.pose is not None else base
+    def _frame_maps(self, frame: Frame) -> None:
+        """The laser-plane -> odom map of this frame as ``xy @ a.T + b`` (and its inverse), the
+        rig's laser pose composed with the robot's pose once, instead of both per call."""
+        if self._laser_affine is None:
+            # Rig.laser_to_base of laser-plane points (z = 0), keeping x and y
+            t = self._rig.laser_in_base
+            self._laser_affine = (t.rotation[:2, :2].copy(), t.translation[:2].copy())
+        a, b = self._laser_affine
+        pose = frame.pose
+        if pose is not None:
+            c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            rot = np.array([[c, -s], [s, c]])
+            a, b = rot @ a, rot @ b + np.array([pose.x_m, pose.y_m])
+        self._a, self._b = a, b
+        self._a_inv = np.linalg.inv(a)
+        yaw = self._rig.laser_in_base.yaw_rad + (pose.yaw_rad if pose else 0.0)
+        self._cos_yaw, self._sin_yaw = math.cos(yaw), math.sin(yaw)
 
-    def _rotate_to_laser(self, frame: Frame, v_odom: FloatArray) -> FloatArray:
-        """Odom-frame vectors (velocities) in the laser frame."""
-        yaw = self._rig.laser_in_base.yaw_rad + (frame.pose.yaw_rad if frame.pose else 0.0)
-        c, s = math.cos(yaw), math.sin(yaw)
+    def _to_odom(self, xy_laser: FloatArray) -> FloatArray:
+        return np.asarray(xy_laser @ self._a.T + self._b, dtype=np.float64)
+
+    def _to_laser(self, xy_odom: FloatArray) -> FloatArray:
+        return np.asarray((xy_odom - self._b) @ self._a_inv.T, dtype=np.float64)
+
+    def _rotate_to_laser(self, v_odom: FloatArray) -> FloatArray:
+        """(N, 2) odom-frame vectors (velocities) in the laser frame."""
+        c, s = self._cos_yaw, self._sin_yaw
         v = np.asarray(v_odom, dtype=np.float64).reshape(-1, 2)
         return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]])
-
-    def _to_laser(self, frame: Frame, xy_odom: FloatArray) -> FloatArray:
-        pts = np.asarray(xy_odom, dtype=np.float64).reshape(-1, 2)
-        base = frame.pose.from_odom(pts) if frame.pose is not None else pts
-        return self._rig.base_to_laser(np.column_stack([base, np.zeros(len(base))]))
 
     # ------------------------------------------------------------------ Kalman
 
     def _predict(self, dt: float) -> None:
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q = self._cfg.accel_std_mps2**2
-        g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+        if dt != self._kalman_dt:  # recordings mostly keep one scan period: made once
+            f = np.eye(4)
+            f[0, 2] = f[1, 3] = dt
+            q = self._cfg.accel_std_mps2**2
+            g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+            self._kalman_dt, self._f, self._q = dt, f, q * (g @ g.T)
+        f = self._f
         self._x = self._x @ f.T
-        self._p = f @ self._p @ f.T + q * (g @ g.T)
+        self._p = f @ self._p @ f.T + self._q
 
     def _costs(self, cents: FloatArray) -> FloatArray:
         """(T, M) squared Mahalanobis distances, gated entries at _BIG."""
@@ -298,19 +321,34 @@ class LegsTracker:
 
     # ------------------------------------------------------------------ step
 
+    def _valid_points(self, scan: Scan) -> tuple[IntArray, FloatArray]:
+        """The valid beams and their laser-frame points (``scan.points_xy[valid]``), with the
+        beams' cos and sin kept while the beam layout stays the same."""
+        valid = np.flatnonzero(scan.valid)
+        if "points_xy" in scan.__dict__:  # already made for another tracker
+            return valid, scan.points_xy[valid]
+        key = (scan.angle_min, scan.angle_increment, scan.ranges_m.size)
+        if self._trig is None or self._trig[:3] != key:
+            angles = scan.angles
+            self._trig = (*key, np.cos(angles), np.sin(angles))
+        r = scan.ranges_m[valid]
+        return valid, np.stack([r * self._trig[3][valid], r * self._trig[4][valid]], axis=1)
+
     def step(self, frame: Frame) -> LegsStep:
         cfg = self._cfg
         scan = frame.scan
         dt = 0.1 if self._last_ns is None else min(1.0, max(1e-3, (
             frame.stamp_ns - self._last_ns) / 1e9))
         self._last_ns = frame.stamp_ns
+        self._frame_maps(frame)
+        valid, valid_xy = self._valid_points(scan)
         clusters = cluster_legs(scan, join_m=cfg.cluster_join_m,
                                 window_beams=cfg.cluster_window_beams,
-                                min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m)
+                                min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m,
+                                points_xy=valid_xy)
         p_leg = self._forest.predict(scan_features(scan, clusters))
-        cents = (self._to_odom(frame, clusters.centroids_xy_m) if len(clusters)
-                 else np.zeros((0, 2)))
-        origin = self._to_odom(frame, np.zeros((1, 2)))[0]
+        cents = self._to_odom(clusters.centroids_xy_m)
+        origin = self._b
         if self._grid is None:
             self._grid = _Grid(cfg, origin)
         self._grid.recentre(origin)
@@ -334,17 +372,17 @@ class LegsTracker:
         self._conf = (1.0 - g) * self._conf + g * p_match
 
         # delete
-        std = np.sqrt(np.maximum(self._p[:, 0, 0], self._p[:, 1, 1])) if len(self._ids) else (
-            np.zeros(0))
+        std = np.sqrt(np.maximum(self._p[:, 0, 0], self._p[:, 1, 1]))
         alive = (self._conf >= cfg.min_confidence) & (std <= cfg.max_std_m)
         dead = set(self._ids[~alive].tolist())
-        self._keep(alive)
-        matched_cluster, leg_cost = matched_cluster[alive], leg_cost[alive]
+        if dead:
+            self._keep(alive)
+            matched_cluster, leg_cost = matched_cluster[alive], leg_cost[alive]
 
         # new tracks
         used = set(matched_cluster[matched_cluster >= 0].tolist())
-        fresh = [m for m in range(len(clusters))
-                 if m not in used and p_leg[m] >= cfg.new_track_min_p]
+        fresh = [m for m, p in enumerate(p_leg.tolist())
+                 if m not in used and p >= cfg.new_track_min_p]
         if fresh:
             fresh_a = np.asarray(fresh, dtype=np.int64)
             fresh_a = fresh_a[~self._grid.static(cents[fresh_a])]
@@ -355,14 +393,17 @@ class LegsTracker:
         self._update_people(dead)
 
         # the grid: every return not in a cluster of a person's leg is a hit
-        valid = np.flatnonzero(scan.valid)
-        person_clusters = {int(matched_cluster[i]) for i, tid in enumerate(self._ids.tolist())
-                           if tid in self._leg_person and matched_cluster[i] >= 0}
+        person_clusters = [c for tid, c in zip(self._ids.tolist(), matched_cluster.tolist(),
+                                               strict=True)
+                           if c >= 0 and tid in self._leg_person]
         if len(valid):
-            pts = self._to_odom(frame, scan.points_xy[valid])
-            lab = clusters.labels[valid]
-            hits = ~np.isin(lab, list(person_clusters)) if person_clusters else np.ones(
-                len(valid), dtype=bool)
+            pts = self._to_odom(valid_xy)
+            if person_clusters:
+                in_person = np.zeros(len(clusters) + 1, dtype=bool)
+                in_person[np.asarray(person_clusters) + 1] = True
+                hits = ~in_person[clusters.labels[valid] + 1]
+            else:
+                hits = np.ones(len(valid), dtype=bool)
             self._grid.update(origin, pts, valid, hits)
 
         return self._output(frame, clusters, p_leg, matched_cluster, leg_cost)
@@ -452,8 +493,10 @@ class LegsTracker:
     def _output(self, frame: Frame, clusters: LegClusters, p_leg: FloatArray,
                 matched: IntArray, leg_cost: FloatArray) -> LegsStep:
         cfg = self._cfg
-        row = {int(t): i for i, t in enumerate(self._ids.tolist())}
+        row = {t: i for i, t in enumerate(self._ids.tolist())}
         pids = sorted(self._people)
+        xy_p = (self._to_laser(np.array([self._people[pid].xy for pid in pids])) if pids
+                else np.zeros((0, 2)))
         events: list[Event] = []
         state = State.TRACKING
         if self._target is not None and self._target not in self._people:
@@ -461,49 +504,47 @@ class LegsTracker:
             events.append(Event.LOST)
             state = State.LOST
         elif self._target is None:
-            self._target = self._choose(frame, pids)
+            self._target = self._choose(pids, xy_p)
             if self._target is None:
                 state = State.LOST if self._ever else State.INIT
             else:
                 events.append(Event.REACQUIRED if self._ever else Event.INIT)
                 self._ever = True
+        # plain floats: a person has one or two legs, so means are (a + b) / 2 as numpy's
+        x_rows = self._x.tolist()
+        conf = self._conf.tolist()
+        costs_all = leg_cost.tolist()
+        matched_l = matched.tolist()
+        idx_p = [[row[leg] for leg in self._people[pid].legs] for pid in pids]
+        vel_p = [[sum(x_rows[i][2] for i in idx) / len(idx),
+                  sum(x_rows[i][3] for i in idx) / len(idx)] for idx in idx_p]
+        v_l = self._rotate_to_laser(np.array(vel_p)).tolist() if pids else []
+        cand_px = (round_px(laser_to_px(xy_p, cfg.lrf)) if pids
+                   else np.zeros((0, 2), dtype=np.int64))
         tracks, cand_cost = [], []
-        target_xy = None
+        target_xy = target_px = None
         target_cost = float("nan")
         target_clusters: tuple[int, ...] = ()
-        xy_p = self._to_laser(frame, np.array([self._people[pid].xy for pid in pids])) if pids \
-            else np.zeros((0, 2))
-        for k, pid in enumerate(pids):
-            person = self._people[pid]
-            idx = [row[leg] for leg in person.legs]
-            vel = self._x[idx, 2:].mean(axis=0)
-            v_l = self._rotate_to_laser(frame, vel)[0]
-            costs = leg_cost[idx]
-            cost = float(np.nanmean(costs)) if np.isfinite(costs).any() else float("nan")
+        for k, (pid, idx, xy_l) in enumerate(zip(pids, idx_p, xy_p.tolist(), strict=True)):
+            finite = [c for c in (costs_all[i] for i in idx) if c == c]
+            cost = sum(finite) / len(finite) if finite else float("nan")
             is_target = pid == self._target
-            xy = (float(xy_p[k, 0]), float(xy_p[k, 1]))
-            tracks.append(PersonTrack(pid, xy, (float(v_l[0]), float(v_l[1])), is_target,
-                                      float(self._conf[idx].mean())))
+            xy = (xy_l[0], xy_l[1])
+            tracks.append(PersonTrack(pid, xy, (v_l[k][0], v_l[k][1]), is_target,
+                                      sum(conf[i] for i in idx) / len(idx)))
             cand_cost.append(cost)
             if is_target:
                 target_xy, target_cost = xy, cost
-                target_clusters = tuple(sorted(int(matched[i]) for i in idx if matched[i] >= 0))
-        legs = []
+                target_px = (int(cand_px[k, 0]), int(cand_px[k, 1]))
+                target_clusters = tuple(sorted(matched_l[i] for i in idx if matched_l[i] >= 0))
+        legs: list[LegTrackView] = []
         if len(self._ids):
-            xy_all = self._to_laser(frame, self._x[:, :2])
-            v_all = self._rotate_to_laser(frame, self._x[:, 2:])
-            for i, tid in enumerate(self._ids.tolist()):
-                legs.append(LegTrackView(int(tid), (float(xy_all[i, 0]), float(xy_all[i, 1])),
-                                         (float(v_all[i, 0]), float(v_all[i, 1])),
-                                         float(self._conf[i]), self._leg_person.get(tid, -1),
-                                         int(matched[i])))
-        cand_xy = xy_p
-        cand_px = (round_px(laser_to_px(cand_xy, cfg.lrf)) if len(cand_xy)
-                   else np.zeros((0, 2), dtype=np.int64))
-        target_px = None
-        if target_xy is not None:
-            px = round_px(laser_to_px(np.asarray([target_xy]), cfg.lrf))[0]
-            target_px = (int(px[0]), int(px[1]))
+            xy_all = self._to_laser(self._x[:, :2]).tolist()
+            v_all = self._rotate_to_laser(self._x[:, 2:]).tolist()
+            legs = [LegTrackView(tid, (xy[0], xy[1]), (v[0], v[1]), c,
+                                 self._leg_person.get(tid, -1), mc)
+                    for tid, xy, v, c, mc in zip(row, xy_all, v_all, conf, matched_l,
+                                                 strict=True)]
         assert self._grid is not None
         every = cfg.grid_snapshot_every
         grid = self._grid.image() if every and frame.index % every == 0 else None
@@ -517,12 +558,12 @@ class LegsTracker:
             grid_res_m=self._grid.res,
         )
 
-    def _choose(self, frame: Frame, pids: list[int]) -> int | None:
-        """alg1's init rule over person tracks: the nearest in the sector and range."""
+    def _choose(self, pids: list[int], xy_laser: FloatArray) -> int | None:
+        """alg1's init rule over person tracks (laser-frame ``xy_laser``): the nearest in the
+        sector and range."""
         init = self._cfg.init
         best, best_r = None, math.inf
-        for pid in pids:
-            x, y = self._to_laser(frame, self._people[pid].xy[None, :])[0]
+        for pid, (x, y) in zip(pids, xy_laser.tolist(), strict=True):
             r = math.hypot(x, y)
             if abs(math.atan2(y, x)) <= math.radians(init.init_sector_deg) and (
                     r <= init.init_max_range_m) and r < best_r:
