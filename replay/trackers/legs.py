@@ -149,6 +149,9 @@ class _Grid:
                       int(cfg.grid_clamp_logodds * self._q) + 2)
         self._lut = np.round(255.0 / (1.0 + np.exp(-k / self._q))).astype(np.uint8)
         self._lut_off = -int(k[0])
+        #: log-odds step of a cell marked 0 (no evidence), 1 (free), 2 (hit) by update()
+        self._step = np.array([0.0, cfg.grid_free_logodds, cfg.grid_hit_logodds],
+                              dtype=np.float32)
 
     def recentre(self, centre: FloatArray) -> None:
         shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
@@ -180,30 +183,34 @@ class _Grid:
         is free.
 
         The free area is the scan polygon (the origin, then the returns in beam order, back to
-        the origin across every run of invalid beams) filled with OpenCV, less the hit cells:
-        one raster fill instead of a walk along every beam.
+        the origin across every run of invalid beams) filled with OpenCV, less the cells of the
+        returns: one raster fill instead of a walk along every beam. The fill writes 1 (free);
+        the returns' cells are then set to 0 (no evidence: the polygon's edge runs there) and
+        the hit cells to 2, and one table look-up gives each cell's log-odds step.
         """
-        if len(points) == 0:
+        n_pts = len(points)
+        if n_pts == 0:
             return
-        size = self.n * self.n
-        gap = np.flatnonzero(np.diff(beams) > 1) + 1
-        parts = np.split((points - self.origin) / self.res, gap)
-        o = (origin - self.origin) / self.res
-        poly = np.concatenate([np.vstack([o, part, o]) for part in parts])
+        # the polygon: part k (a run of consecutive valid beams) goes between two origins
+        part = np.zeros(n_pts, dtype=np.int64)
+        part[1:] = np.cumsum(np.diff(beams) > 1)
+        n_parts = int(part[-1]) + 1
+        poly = np.empty((n_pts + 2 * n_parts, 2))
+        poly[:] = (origin - self.origin) / self.res
+        scaled = (points - self.origin) / self.res
+        poly[np.arange(n_pts) + 2 * part + 1] = scaled
         fixed = np.round(poly[:, ::-1] * 16.0).astype(np.int32)  # (x=col, y=row), 4 bits
         mask = np.zeros((self.n, self.n), dtype=np.uint8)
         cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
-        free = mask.reshape(-1).astype(bool)
-        hit = np.zeros(size, dtype=bool)
-        hflat, hin = self.cells(points[hits])
-        hit[hflat[hin]] = True
-        # the cells around a return (where the polygon's edge runs) are not evidence of free
-        allr, allin = self.cells(points)
-        free[allr[allin]] = False
-        free &= ~hit
+        # cells of the returns, as cells() computes them
+        ij = np.floor(scaled).astype(np.int64)
+        inside = ((ij >= 0) & (ij < self.n)).all(axis=1)
+        flat = ij[:, 0] * self.n + ij[:, 1]
+        marks = mask.reshape(-1)
+        marks[flat[inside]] = 0
+        marks[flat[inside & hits]] = 2
         lo = self.logodds.reshape(-1)
-        lo[free] += self.cfg.grid_free_logodds
-        lo[hit] += self.cfg.grid_hit_logodds
+        lo += self._step[marks]
         np.clip(lo, -self.cfg.grid_clamp_logodds, self.cfg.grid_clamp_logodds, out=lo)
 
     def image(self) -> npt.NDArray[np.uint8]:
