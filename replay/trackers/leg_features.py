@@ -62,6 +62,7 @@ FEATURE_NAMES = (
 N_FEATURES = len(FEATURE_NAMES)
 #: The radius reported for clusters without a finite circle fit.
 RADIUS_CAP_M = 10.0
+_EYE3 = np.eye(3)
 IntArray = npt.NDArray[np.int64]
 
 
@@ -204,7 +205,7 @@ def _circle_fit(pts: FloatArray, linearity: float) -> tuple[float, float]:
 def _angle_between(u: FloatArray, v: FloatArray) -> FloatArray:
     """Unsigned angles between rows of ``u`` and ``v`` (0 where either is zero)."""
     cross = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
-    dot = np.einsum("ij,ij->i", u, v)
+    dot = u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]
     return np.abs(np.arctan2(cross, dot))
 
 
@@ -275,8 +276,8 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     beams = clusters.all_beams
     n_pts = len(p)
     seg = np.repeat(np.arange(m), n)
-    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
-    ends = starts + n - 1
+    ends = np.cumsum(n) - 1
+    starts = ends - n + 1
     nf = n.astype(np.float64)
     more = n > 1
     three = n > 2
@@ -297,10 +298,18 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
         # 4 A / (abc) with A = area2 / 2
         w1[1:-1, 3] = np.divide(2.0 * area2, denom, out=np.zeros_like(denom),
                                 where=denom > 1e-12)
-        w1[1:-1, 4] = _angle_between(d[:-1], d[1:])
+        # the turning angle (d_j-1 against d_j) and the inscribed angle (x_1 - x_j against
+        # x_n - x_j) of every interior point, as _angle_between computes them, in one go
         here = p[1:-1]
         iseg = seg[1:-1]
-        w1[1:-1, 5] = _angle_between(p[starts[iseg]] - here, p[ends[iseg]] - here)
+        uv = np.empty((2, 2, n_pts - 2, 2))
+        uv[0, 0], uv[1, 0] = d[:-1], d[1:]
+        uv[0, 1] = p[starts[iseg]] - here
+        uv[1, 1] = p[ends[iseg]] - here
+        cu, cv = uv[0], uv[1]
+        cross = cu[..., 0] * cv[..., 1] - cu[..., 1] * cv[..., 0]
+        dot = cu[..., 0] * cv[..., 0] + cu[..., 1] * cv[..., 1]
+        w1[1:-1, 4:6] = np.abs(np.arctan2(cross, dot)).T
         w1[starts, 3:] = 0.0
         w1[ends, 3:] = 0.0
     w1[ends, 2] = 0.0
@@ -361,13 +370,15 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
 
 
 def _medians(p: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> FloatArray:
-    """(M, 2) coordinate-wise median of each segment's points: x and y sorted in one go."""
-    m, n_pts = len(n), len(p)
-    vals = np.concatenate([p[:, 0], p[:, 1]])
-    order = np.lexsort((vals, np.concatenate([seg, seg + m])))
-    sv = vals[order]
-    lo, hi = starts + (n - 1) // 2, starts + n // 2
-    return np.column_stack([(sv[lo] + sv[hi]) / 2.0, (sv[n_pts + lo] + sv[n_pts + hi]) / 2.0])
+    """(M, 2) coordinate-wise median of each segment's points: x and y of every segment sorted
+    in one go, as rows padded with +inf."""
+    m = len(n)
+    rank = np.arange(len(p)) - starts[seg]
+    padded = np.full((m, 2, int(n.max())), np.inf)
+    padded[seg, :, rank] = p
+    padded.sort(axis=2)
+    rows = np.arange(m)
+    return (padded[rows, :, (n - 1) // 2] + padded[rows, :, n // 2]) / 2.0
 
 
 def _circle_fits(u: FloatArray, v: FloatArray, seg: IntArray, m: int, nf: FloatArray,
@@ -384,9 +395,9 @@ def _circle_fits(u: FloatArray, v: FloatArray, seg: IntArray, m: int, nf: FloatA
     ata[:, 2, 2] = nf
     atb = s2[:, 7:10]
     det = np.linalg.det(ata)
-    scale = np.trace(ata, axis1=1, axis2=2) ** 3
+    scale = (s2[:, 2] + s2[:, 3] + nf) ** 3  # the trace, cubed
     ok = (nf >= 3) & np.isfinite(det) & (det > 1e-12 * np.maximum(scale, 1e-300))
-    safe = np.where(ok[:, None, None], ata, np.eye(3))
+    safe = np.where(ok[:, None, None], ata, _EYE3)
     sol = np.linalg.solve(safe, atb[:, :, None])[:, :, 0]
     uc, vc = -sol[:, 0] / 2.0, -sol[:, 1] / 2.0
     r2 = uc * uc + vc * vc - sol[:, 2]
