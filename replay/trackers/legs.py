@@ -149,9 +149,9 @@ class _Grid:
                       int(cfg.grid_clamp_logodds * self._q) + 2)
         self._lut = np.round(255.0 / (1.0 + np.exp(-k / self._q))).astype(np.uint8)
         self._lut_off = -int(k[0])
-        #: log-odds step of a cell marked 0 (no evidence), 1 (free), 2 (hit) by update()
-        self._step = np.array([0.0, cfg.grid_free_logodds, cfg.grid_hit_logodds],
-                              dtype=np.float32)
+        #: the log-odds steps of a free and of a hit cell, in the grid's own dtype
+        self._free_step = np.float32(cfg.grid_free_logodds)
+        self._hit_step = np.float32(cfg.grid_hit_logodds)
 
     def recentre(self, centre: FloatArray) -> None:
         shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
@@ -184,9 +184,9 @@ class _Grid:
 
         The free area is the scan polygon (the origin, then the returns in beam order, back to
         the origin across every run of invalid beams) filled with OpenCV, less the cells of the
-        returns: one raster fill instead of a walk along every beam. The fill writes 1 (free);
-        the returns' cells are then set to 0 (no evidence: the polygon's edge runs there) and
-        the hit cells to 2, and one table look-up gives each cell's log-odds step.
+        returns (no evidence: the polygon's edge runs there): one raster fill instead of a walk
+        along every beam. Free cells only fall and hit cells only rise, so each side needs only
+        its own end of the clamp.
         """
         n_pts = len(points)
         if n_pts == 0:
@@ -206,12 +206,13 @@ class _Grid:
         ij = np.floor(scaled).astype(np.int64)
         inside = ((ij >= 0) & (ij < self.n)).all(axis=1)
         flat = ij[:, 0] * self.n + ij[:, 1]
-        marks = mask.reshape(-1)
-        marks[flat[inside]] = 0
-        marks[flat[inside & hits]] = 2
+        mask.reshape(-1)[flat[inside]] = 0
+        free = np.flatnonzero(mask)
+        hit = np.unique(flat[inside & hits])
         lo = self.logodds.reshape(-1)
-        lo += self._step[marks]
-        np.clip(lo, -self.cfg.grid_clamp_logodds, self.cfg.grid_clamp_logodds, out=lo)
+        clamp = self.cfg.grid_clamp_logodds
+        lo[free] = np.maximum(lo[free] + self._free_step, -clamp)
+        lo[hit] = np.minimum(lo[hit] + self._hit_step, clamp)
 
     def image(self) -> npt.NDArray[np.uint8]:
         q = np.rint(self.logodds * self._q).astype(np.int64) + self._lut_off
