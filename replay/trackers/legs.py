@@ -207,11 +207,18 @@ class _Grid:
         inside = ((ij >= 0) & (ij < self.n)).all(axis=1)
         flat = ij[:, 0] * self.n + ij[:, 1]
         mask.reshape(-1)[flat[inside]] = 0
-        free = np.flatnonzero(mask)
-        hit = np.unique(flat[inside & hits])
-        lo = self.logodds.reshape(-1)
         clamp = self.cfg.grid_clamp_logodds
-        lo[free] = np.maximum(lo[free] + self._free_step, -clamp)
+        # the fill lies within its vertices' bounding box (a cell of margin for the rounding)
+        lo_rc = np.floor(poly.min(axis=0)).astype(np.int64) - 1
+        hi_rc = np.ceil(poly.max(axis=0)).astype(np.int64) + 2
+        r0, c0 = (int(v) for v in np.clip(lo_rc, 0, self.n))
+        r1, c1 = (int(v) for v in np.clip(hi_rc, 0, self.n))
+        free = mask[r0:r1, c0:c1].view(bool)
+        box = self.logodds[r0:r1, c0:c1]
+        box[free] = np.maximum(box[free] + self._free_step, -clamp)
+        # a cell hit twice gets one step: its new value is computed once from the old one
+        hit = flat[inside & hits]
+        lo = self.logodds.reshape(-1)
         lo[hit] = np.minimum(lo[hit] + self._hit_step, clamp)
 
     def image(self) -> npt.NDArray[np.uint8]:
