@@ -154,10 +154,13 @@ class _Grid:
         self._hit_step = np.float32(cfg.grid_hit_logodds)
 
     def recentre(self, centre: FloatArray) -> None:
-        shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
-        if np.max(np.abs(shift)) * self.res < self.cfg.grid_side_m / 4.0:
+        (cx, cy), (ox, oy) = centre.tolist(), self.origin.tolist()
+        half = self.n * self.res / 2.0
+        # round() halves to even, as np.round does
+        di, dj = round((cx - (ox + half)) / self.res), round((cy - (oy + half)) / self.res)
+        if max(abs(di), abs(dj)) * self.res < self.cfg.grid_side_m / 4.0:
             return
-        di, dj = int(shift[0]), int(shift[1])
+        shift = np.array([di, dj], dtype=np.float64)
         out = np.zeros_like(self.logodds)
         n = self.n
         src = self.logodds[max(0, di):n + min(0, di), max(0, dj):n + min(0, dj)]
@@ -226,6 +229,15 @@ class _Grid:
         return self._lut[q]
 
 
+def _inv2(s: FloatArray) -> FloatArray:
+    """Inverses of a stack of 2 x 2 matrices (T, 2, 2), by the adjugate."""
+    a, b, c, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
+    out = np.empty_like(s)
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = d, -b, -c, a
+    out /= (a * d - b * c)[:, None, None]
+    return out
+
+
 @register("legs")
 class LegsTracker:
     """Leg detection (random forest), Kalman leg tracks, people from leg pairs (module doc)."""
@@ -263,9 +275,9 @@ class LegsTracker:
         self._laser_affine: tuple[FloatArray, FloatArray] | None = None
         self._a = self._a_inv = np.eye(2)
         self._b = np.zeros(2)
-        self._cos_yaw, self._sin_yaw = 1.0, 0.0
+        self._rot_t = np.eye(2)
         self._kalman_dt: float | None = None
-        self._trig: tuple[float, float, int, FloatArray, FloatArray] | None = None
+        self._trig: tuple[tuple[float, float, int], FloatArray] | None = None
 
     # ------------------------------------------------------------------ frames
 
@@ -280,12 +292,19 @@ class LegsTracker:
         pose = frame.pose
         if pose is not None:
             c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-            rot = np.array([[c, -s], [s, c]])
-            a, b = rot @ a, rot @ b + np.array([pose.x_m, pose.y_m])
+            (a00, a01), (a10, a11) = a.tolist()
+            b0, b1 = b.tolist()
+            a = np.array([[c * a00 - s * a10, c * a01 - s * a11],
+                          [s * a00 + c * a10, s * a01 + c * a11]])
+            b = np.array([c * b0 - s * b1 + pose.x_m, s * b0 + c * b1 + pose.y_m])
         self._a, self._b = a, b
-        self._a_inv = np.linalg.inv(a)
+        (a00, a01), (a10, a11) = a.tolist()
+        det = a00 * a11 - a01 * a10
+        self._a_inv = np.array([[a11 / det, -a01 / det], [-a10 / det, a00 / det]])
         yaw = self._rig.laser_in_base.yaw_rad + (pose.yaw_rad if pose else 0.0)
-        self._cos_yaw, self._sin_yaw = math.cos(yaw), math.sin(yaw)
+        c, s = math.cos(yaw), math.sin(yaw)
+        #: odom -> laser rotation of row vectors: v @ _rot_t = (c vx + s vy, -s vx + c vy)
+        self._rot_t = np.array([[c, -s], [s, c]])
 
     def _to_odom(self, xy_laser: FloatArray) -> FloatArray:
         return np.asarray(xy_laser @ self._a.T + self._b, dtype=np.float64)
@@ -295,9 +314,8 @@ class LegsTracker:
 
     def _rotate_to_laser(self, v_odom: FloatArray) -> FloatArray:
         """(N, 2) odom-frame vectors (velocities) in the laser frame."""
-        c, s = self._cos_yaw, self._sin_yaw
-        v = np.asarray(v_odom, dtype=np.float64).reshape(-1, 2)
-        return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]])
+        return np.asarray(np.asarray(v_odom, dtype=np.float64).reshape(-1, 2) @ self._rot_t,
+                          dtype=np.float64)
 
     # ------------------------------------------------------------------ Kalman
 
@@ -316,23 +334,24 @@ class LegsTracker:
         """(T, M) squared Mahalanobis distances, gated entries at _BIG."""
         if len(self._ids) == 0 or len(cents) == 0:
             return np.full((len(self._ids), len(cents)), _BIG)
-        s = self._p[:, :2, :2] + self._r
-        s_inv = np.linalg.inv(s)
+        s_inv = _inv2(self._p[:, :2, :2] + self._r)
         res = cents[None, :, :] - self._x[:, None, :2]
-        d2 = np.einsum("tmi,tij,tmj->tm", res, s_inv, res)
-        far = np.hypot(res[..., 0], res[..., 1]) > self._cfg.gate_max_m
+        rx, ry = res[..., 0], res[..., 1]
+        d2 = (s_inv[:, 0, 0, None] * rx * rx + (s_inv[:, 0, 1] + s_inv[:, 1, 0])[:, None] * rx * ry
+              + s_inv[:, 1, 1, None] * ry * ry)
+        far = np.hypot(rx, ry) > self._cfg.gate_max_m
         return np.where((d2 > self._cfg.gate_chi2) | far, _BIG, d2)
 
     def _update(self, rows: IntArray, z: FloatArray) -> None:
         if len(rows) == 0:
             return
         p = self._p[rows]
-        s = p[:, :2, :2] + self._r
-        k = p[:, :, :2] @ np.linalg.inv(s)
-        self._x[rows] = self._x[rows] + np.einsum("tij,tj->ti", k, z - self._x[rows, :2])
-        h = np.zeros((2, 4))
-        h[0, 0] = h[1, 1] = 1.0
-        self._p[rows] = (np.eye(4) - k @ h) @ p
+        k = p[:, :, :2] @ _inv2(p[:, :2, :2] + self._r)
+        x = self._x[rows]
+        self._x[rows] = x + (k @ (z - x[:, :2])[:, :, None])[:, :, 0]
+        i_kh = np.broadcast_to(np.eye(4), p.shape).copy()
+        i_kh[:, :, :2] -= k  # I - K H with H = [I 0]
+        self._p[rows] = i_kh @ p
 
     # ------------------------------------------------------------------ step
 
@@ -343,11 +362,10 @@ class LegsTracker:
         if "points_xy" in scan.__dict__:  # already made for another tracker
             return valid, scan.points_xy[valid]
         key = (scan.angle_min, scan.angle_increment, scan.ranges_m.size)
-        if self._trig is None or self._trig[:3] != key:
+        if self._trig is None or self._trig[0] != key:
             angles = scan.angles
-            self._trig = (*key, np.cos(angles), np.sin(angles))
-        r = scan.ranges_m[valid]
-        return valid, np.stack([r * self._trig[3][valid], r * self._trig[4][valid]], axis=1)
+            self._trig = (key, np.stack([np.cos(angles), np.sin(angles)], axis=1))
+        return valid, scan.ranges_m[valid, None] * self._trig[1][valid]
 
     def step(self, frame: Frame) -> LegsStep:
         cfg = self._cfg
