@@ -97,11 +97,14 @@ def _no_clusters(n_beams: int) -> LegClusters:
                        np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
 
 
-def _pair_sums(values: FloatArray, seg: IntArray, m: int) -> FloatArray:
+def _pair_sums(values: FloatArray, seg: IntArray, m: int,
+               idx: IntArray | None = None) -> FloatArray:
     """Per-segment sums of every column of the (N, k) ``values``: one ``bincount`` over the
-    flattened matrix, so each sum adds its rows in order, exactly as a ``bincount`` per column."""
+    flattened matrix, so each sum adds its rows in order, exactly as a ``bincount`` per column.
+    ``idx`` may give the bins, ``(seg[:, None] * k + arange(k)).ravel()``, made once."""
     k = values.shape[1]
-    idx = (seg[:, None] * k + np.arange(k)).ravel()
+    if idx is None:
+        idx = (seg[:, None] * k + np.arange(k)).ravel()
     return np.bincount(idx, weights=values.ravel(), minlength=m * k).reshape(m, k)
 
 
@@ -284,7 +287,9 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     n_in = np.maximum(nf - 2, 1.0)
 
     # pass 1: x, y, the step to the next point, curvature, turning angle, inscribed angle
-    w1 = np.zeros((n_pts, 6))
+    # pass 1 fills 6 of 12 columns so that both passes share the bins
+    bins = (seg[:, None] * 12 + np.arange(12)).ravel()
+    w1 = np.zeros((n_pts, 12))
     w1[:, :2] = p
     d = p[1:] - p[:-1]
     steps = np.hypot(d[:, 0], d[:, 1])
@@ -313,7 +318,7 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
         w1[starts, 3:] = 0.0
         w1[ends, 3:] = 0.0
     w1[ends, 2] = 0.0
-    s1 = _pair_sums(w1, seg, m)
+    s1 = _pair_sums(w1, seg, m, bins)
     mean = s1[:, :2] / nf[:, None]
     length = s1[:, 2]
     mean_step = np.divide(length, nf - 1, out=np.zeros(m), where=more)
@@ -339,7 +344,7 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     w2[:, 11] = (w1[:, 5] - ins_mean[seg]) ** 2
     w2[starts, 11] = 0.0
     w2[ends, 11] = 0.0
-    s2 = _pair_sums(w2, seg, m)
+    s2 = _pair_sums(w2, seg, m, bins)
 
     out[:, 0] = nf
     out[:, 1] = np.sqrt(np.divide(s2[:, 0], nf - 1, out=np.zeros(m), where=more))

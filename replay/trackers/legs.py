@@ -130,7 +130,8 @@ class LegsStep(TrackStep):
 class _Person:
     pid: int
     legs: list[int]
-    xy: FloatArray
+    #: Odom position: the mean of its legs'.
+    xy: tuple[float, float]
 
 
 class _Grid:
@@ -265,7 +266,7 @@ class LegsTracker:
         self._people: dict[int, _Person] = {}
         self._leg_person: dict[int, int] = {}
         #: Candidate pairs of free legs: midpoint when they came together, sum of gaps, scans.
-        self._pair_start: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
+        self._pair_start: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
         self._grid: _Grid | None = None
         self._last_ns: int | None = None
         self._target: int | None = None
@@ -464,14 +465,19 @@ class LegsTracker:
     def _update_people(self, dead: set[int]) -> None:
         cfg = self._cfg
         assert self._grid is not None
-        pos = {int(t): self._x[i, :2] for i, t in enumerate(self._ids.tolist())}
+        # plain floats: a handful of legs, so numpy per pair would cost more than the arithmetic
+        pos = dict(zip(self._ids.tolist(), map(tuple, self._x[:, :2].tolist()), strict=True))
+
+        def dist(p: tuple[float, float], q: tuple[float, float]) -> float:
+            return math.hypot(p[0] - q[0], p[1] - q[1])
+
         for pid in sorted(self._people):
             person = self._people[pid]
             person.legs = [leg for leg in person.legs if leg not in dead]
             if len(person.legs) == 2:
                 a, b = person.legs
-                if np.hypot(*(pos[a] - pos[b])) > cfg.max_pair_dist_m:
-                    far = max(person.legs, key=lambda leg: float(np.hypot(*(pos[leg] - person.xy))))
+                if dist(pos[a], pos[b]) > cfg.max_pair_dist_m:
+                    far = max(person.legs, key=lambda leg: dist(pos[leg], person.xy))
                     person.legs.remove(far)
             if not person.legs:
                 del self._people[pid]
@@ -483,23 +489,25 @@ class LegsTracker:
             if len(person.legs) != 1:
                 continue
             own = pos[person.legs[0]]
-            best = min(unpaired, key=lambda t: float(np.hypot(*(pos[t] - own))), default=None)
-            if best is not None and np.hypot(*(pos[best] - own)) <= cfg.max_pair_dist_m:
+            best = min(unpaired, key=lambda t: dist(pos[t], own), default=None)
+            if best is not None and dist(pos[best], own) <= cfg.max_pair_dist_m:
                 person.legs.append(best)
                 unpaired.remove(best)
                 self._leg_person[best] = pid
         # candidate pairs of free legs: a person once their midpoint has moved far enough
-        alive_pairs: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
+        alive_pairs: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
         ranked = []
         for i, a in enumerate(unpaired):
+            pa = pos[a]
             for b in unpaired[i + 1:]:
-                gap = float(np.hypot(*(pos[a] - pos[b])))
+                pb = pos[b]
+                gap = dist(pa, pb)
                 if gap > cfg.max_pair_dist_m:
                     continue
-                mid = (pos[a] + pos[b]) / 2.0
+                mid = ((pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0)
                 start, gap_sum, n = self._pair_start.get((a, b), (mid, 0.0, 0))
                 alive_pairs[(a, b)] = (start, gap_sum + gap, n + 1)
-                moved = float(np.hypot(*(mid - start))) >= cfg.pair_travel_m
+                moved = dist(mid, start) >= cfg.pair_travel_m
                 ranked.append(((gap_sum + gap) / (n + 1), a, b, moved))
         self._pair_start = alive_pairs
         # Each free leg goes to the candidate pair that stayed closest on average (two people
@@ -511,15 +519,16 @@ class LegsTracker:
             if a in taken or b in taken:
                 continue
             taken.update((a, b))
-            if not moved or self._grid.static(np.stack([pos[a], pos[b]])).any():
+            if not moved or self._grid.static(np.array([pos[a], pos[b]])).any():
                 continue
             pid = self._next_person
             self._next_person += 1
-            self._people[pid] = _Person(pid, [a, b], (pos[a] + pos[b]) / 2.0)
+            self._people[pid] = _Person(pid, [a, b], (0.0, 0.0))
             self._leg_person[a] = self._leg_person[b] = pid
             self._pair_start.pop((a, b), None)
         for person in self._people.values():
-            person.xy = np.mean([pos[leg] for leg in person.legs], axis=0)
+            legs = [pos[leg] for leg in person.legs]
+            person.xy = (sum(p[0] for p in legs) / len(legs), sum(p[1] for p in legs) / len(legs))
 
     # ------------------------------------------------------------------ output
 
