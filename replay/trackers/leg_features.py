@@ -109,14 +109,16 @@ def _pair_sums(values: FloatArray, seg: IntArray, m: int,
 
 
 def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: int,
-                 max_range_m: float, points_xy: FloatArray | None = None) -> LegClusters:
+                 max_range_m: float, points_xy: FloatArray | None = None,
+                 valid_beams: IntArray | None = None) -> LegClusters:
     """Group the valid returns of ``scan``: a point joins a cluster when it is closer than
     ``join_m`` to one of its points among the next ``window_beams`` valid returns (a breadth-first
     search over neighbouring beams, run as connected components). Clusters with fewer than
     ``min_points`` points or whose centroid is farther than ``max_range_m`` are dropped.
-    Cluster numbers follow the first beam of each cluster. ``points_xy`` may give the points
-    of the valid beams (``scan.points_xy[scan.valid]``) when the caller has them already."""
-    beams = np.flatnonzero(scan.valid)
+    Cluster numbers follow the first beam of each cluster. ``valid_beams`` and ``points_xy`` may
+    give the valid beams (``flatnonzero(scan.valid)``) and their points
+    (``scan.points_xy[valid_beams]``) when the caller has them already."""
+    beams = np.flatnonzero(scan.valid) if valid_beams is None else valid_beams
     if len(beams) == 0:
         return _no_clusters(scan.ranges_m.size)
     pts = scan.points_xy[beams] if points_xy is None else points_xy
@@ -156,8 +158,8 @@ def _components(pts: FloatArray, join_m: float, window: int) -> tuple[IntArray, 
     point, then merge runs with a small union-find.
     """
     n = len(pts)
-    link1 = np.hypot(*(pts[1:] - pts[:-1]).T) < join_m
-    run = np.concatenate([[0], np.cumsum(~link1)]).astype(np.int64)
+    run = np.zeros(n, dtype=np.int64)
+    np.cumsum(np.hypot(*(pts[1:] - pts[:-1]).T) >= join_m, out=run[1:])
     parent = list(range(int(run[-1]) + 1))
 
     def root(a: int) -> int:
@@ -364,13 +366,16 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     out[:, 12] = np.where(three, np.sqrt(s2[:, 11] / n_in), 0.0)
     out[:, 13] = np.hypot(mean[:, 0], mean[:, 1])
     out[:, 14] = out[:, 13] / nf
+    # the beams outside each end, in the ranges padded with an invalid beam at either end
+    # (an invalid neighbour, NaN, is never shorter)
     r = scan.ranges_m
-    lo, hi = beams[starts], beams[ends]
-    before = np.where(lo > 0, r[np.maximum(lo - 1, 0)], np.nan)
-    after = np.where(hi + 1 < r.size, r[np.minimum(hi + 1, r.size - 1)], np.nan)
+    padded = np.empty(r.size + 2)
+    padded[0] = padded[-1] = np.nan
+    padded[1:-1] = r
+    ends_b = np.concatenate([beams[starts], beams[ends]]) + 1
+    outside = padded[ends_b + np.repeat([-1, 1], m)]
     with np.errstate(invalid="ignore"):
-        out[:, 15] = (np.isfinite(before) & (before < r[lo])).astype(np.float64)
-        out[:, 16] = (np.isfinite(after) & (after < r[hi])).astype(np.float64)
+        out[:, 15:17] = (outside < padded[ends_b]).reshape(2, m).T
     return out
 
 

@@ -208,7 +208,7 @@ class _Grid:
         cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
         # cells of the returns, as cells() computes them
         ij = np.floor(scaled).astype(np.int64)
-        inside = ((ij >= 0) & (ij < self.n)).all(axis=1)
+        inside = (ij.view(np.uint64) < self.n).all(axis=1)  # a negative index wraps: outside
         flat = ij[:, 0] * self.n + ij[:, 1]
         mask.reshape(-1)[flat[inside]] = 0
         clamp = self.cfg.grid_clamp_logodds
@@ -379,7 +379,7 @@ class LegsTracker:
         clusters = cluster_legs(scan, join_m=cfg.cluster_join_m,
                                 window_beams=cfg.cluster_window_beams,
                                 min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m,
-                                points_xy=valid_xy)
+                                points_xy=valid_xy, valid_beams=valid)
         p_leg = self._forest.predict(scan_features(scan, clusters))
         cents = self._to_odom(clusters.centroids_xy_m)
         origin = self._b
