@@ -306,17 +306,15 @@ class LegsTracker:
         c, s = math.cos(yaw), math.sin(yaw)
         #: odom -> laser rotation of row vectors: v @ _rot_t = (c vx + s vy, -s vx + c vy)
         self._rot_t = np.array([[c, -s], [s, c]])
+        #: a Kalman state row (x, y, vx, vy) in odom -> position and velocity in the laser frame
+        self._m4 = np.zeros((4, 4))
+        self._m4[:2, :2] = self._a_inv.T
+        self._m4[2:, 2:] = self._rot_t
+        self._off4 = np.zeros(4)
+        self._off4[:2] = -(self._b @ self._a_inv.T)
 
     def _to_odom(self, xy_laser: FloatArray) -> FloatArray:
         return np.asarray(xy_laser @ self._a.T + self._b, dtype=np.float64)
-
-    def _to_laser(self, xy_odom: FloatArray) -> FloatArray:
-        return np.asarray((xy_odom - self._b) @ self._a_inv.T, dtype=np.float64)
-
-    def _rotate_to_laser(self, v_odom: FloatArray) -> FloatArray:
-        """(N, 2) odom-frame vectors (velocities) in the laser frame."""
-        return np.asarray(np.asarray(v_odom, dtype=np.float64).reshape(-1, 2) @ self._rot_t,
-                          dtype=np.float64)
 
     # ------------------------------------------------------------------ Kalman
 
@@ -350,9 +348,7 @@ class LegsTracker:
         k = p[:, :, :2] @ _inv2(p[:, :2, :2] + self._r)
         x = self._x[rows]
         self._x[rows] = x + (k @ (z - x[:, :2])[:, :, None])[:, :, 0]
-        i_kh = np.broadcast_to(np.eye(4), p.shape).copy()
-        i_kh[:, :, :2] -= k  # I - K H with H = [I 0]
-        self._p[rows] = i_kh @ p
+        self._p[rows] = p - k @ p[:, :2, :]  # (I - K H) P with H = [I 0]
 
     # ------------------------------------------------------------------ step
 
@@ -401,8 +397,7 @@ class LegsTracker:
             leg_cost[rows] = cost[rows, cols]
             self._update(rows.astype(np.int64), cents[cols])
         g = cfg.confidence_gain
-        p_match = np.where(matched_cluster >= 0, p_leg[np.maximum(matched_cluster, 0)]
-                           if len(p_leg) else 0.0, 0.0)
+        p_match = np.append(p_leg, 0.0)[matched_cluster]  # unmatched (-1): the appended 0
         self._conf = (1.0 - g) * self._conf + g * p_match
 
         # delete
@@ -537,8 +532,12 @@ class LegsTracker:
         cfg = self._cfg
         row = {t: i for i, t in enumerate(self._ids.tolist())}
         pids = sorted(self._people)
-        xy_p = (self._to_laser(np.array([self._people[pid].xy for pid in pids])) if pids
-                else np.zeros((0, 2)))
+        # every leg track's position and velocity in the laser frame, by one product; a person
+        # is the mean of its one or two legs (plain floats: (a + b) / 2 as numpy's mean)
+        legs_l = (self._x @ self._m4 + self._off4).tolist()
+        idx_p = [[row[leg] for leg in self._people[pid].legs] for pid in pids]
+        mean_p = [[sum(legs_l[i][j] for i in idx) / len(idx) for j in range(4)] for idx in idx_p]
+        xy_p = np.array([q[:2] for q in mean_p]) if pids else np.zeros((0, 2))
         events: list[Event] = []
         state = State.TRACKING
         if self._target is not None and self._target not in self._people:
@@ -552,41 +551,29 @@ class LegsTracker:
             else:
                 events.append(Event.REACQUIRED if self._ever else Event.INIT)
                 self._ever = True
-        # plain floats: a person has one or two legs, so means are (a + b) / 2 as numpy's
-        x_rows = self._x.tolist()
         conf = self._conf.tolist()
         costs_all = leg_cost.tolist()
         matched_l = matched.tolist()
-        idx_p = [[row[leg] for leg in self._people[pid].legs] for pid in pids]
-        vel_p = [[sum(x_rows[i][2] for i in idx) / len(idx),
-                  sum(x_rows[i][3] for i in idx) / len(idx)] for idx in idx_p]
-        v_l = self._rotate_to_laser(np.array(vel_p)).tolist() if pids else []
         cand_px = (round_px(laser_to_px(xy_p, cfg.lrf)) if pids
                    else np.zeros((0, 2), dtype=np.int64))
         tracks, cand_cost = [], []
         target_xy = target_px = None
         target_cost = float("nan")
         target_clusters: tuple[int, ...] = ()
-        for k, (pid, idx, xy_l) in enumerate(zip(pids, idx_p, xy_p.tolist(), strict=True)):
+        for k, (pid, idx, q) in enumerate(zip(pids, idx_p, mean_p, strict=True)):
             finite = [c for c in (costs_all[i] for i in idx) if c == c]
             cost = sum(finite) / len(finite) if finite else float("nan")
             is_target = pid == self._target
-            xy = (xy_l[0], xy_l[1])
-            tracks.append(PersonTrack(pid, xy, (v_l[k][0], v_l[k][1]), is_target,
+            xy = (q[0], q[1])
+            tracks.append(PersonTrack(pid, xy, (q[2], q[3]), is_target,
                                       sum(conf[i] for i in idx) / len(idx)))
             cand_cost.append(cost)
             if is_target:
                 target_xy, target_cost = xy, cost
                 target_px = (int(cand_px[k, 0]), int(cand_px[k, 1]))
                 target_clusters = tuple(sorted(matched_l[i] for i in idx if matched_l[i] >= 0))
-        legs: list[LegTrackView] = []
-        if len(self._ids):
-            xy_all = self._to_laser(self._x[:, :2]).tolist()
-            v_all = self._rotate_to_laser(self._x[:, 2:]).tolist()
-            legs = [LegTrackView(tid, (xy[0], xy[1]), (v[0], v[1]), c,
-                                 self._leg_person.get(tid, -1), mc)
-                    for tid, xy, v, c, mc in zip(row, xy_all, v_all, conf, matched_l,
-                                                 strict=True)]
+        legs = [LegTrackView(tid, (q[0], q[1]), (q[2], q[3]), c, self._leg_person.get(tid, -1), mc)
+                for tid, q, c, mc in zip(row, legs_l, conf, matched_l, strict=True)]
         assert self._grid is not None
         every = cfg.grid_snapshot_every
         grid = self._grid.image() if every and frame.index % every == 0 else None
