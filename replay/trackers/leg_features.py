@@ -283,87 +283,83 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     seg = np.repeat(np.arange(m), n)
     ends = np.cumsum(n) - 1
     starts = ends - n + 1
+    edges = np.concatenate([starts, ends])
     nf = n.astype(np.float64)
-    more = n > 1
-    three = n > 2
+    # n - 1 and n - 2 at least 1: where they are smaller the sums they divide are 0 anyway
+    n_less1 = np.maximum(nf - 1, 1.0)
     n_in = np.maximum(nf - 2, 1.0)
+    # both passes fill 12 columns and share the bins
+    bins = (seg[:, None] * 12 + np.arange(12)).ravel()
 
     # pass 1: x, y, the step to the next point, curvature, turning angle, inscribed angle
-    # pass 1 fills 6 of 12 columns so that both passes share the bins
-    bins = (seg[:, None] * 12 + np.arange(12)).ravel()
     w1 = np.zeros((n_pts, 12))
     w1[:, :2] = p
     d = p[1:] - p[:-1]
     steps = np.hypot(d[:, 0], d[:, 1])
     w1[:-1, 2] = steps
     if n_pts >= 3:
-        d2 = p[2:] - p[:-2]
-        a, b = steps[:-1], steps[1:]
-        c = np.hypot(d2[:, 0], d2[:, 1])
-        area2 = np.abs(d[:-1, 0] * d2[:, 1] - d[:-1, 1] * d2[:, 0])
-        denom = a * b * c
-        # 4 A / (abc) with A = area2 / 2
-        w1[1:-1, 3] = np.divide(2.0 * area2, denom, out=np.zeros_like(denom),
-                                where=denom > 1e-12)
-        # the turning angle (d_j-1 against d_j) and the inscribed angle (x_1 - x_j against
-        # x_n - x_j) of every interior point, as _angle_between computes them, in one go
+        # per interior point j, three pairs of vectors: (d_j-1, d_j) for the turning angle,
+        # (x_1 - x_j, x_n - x_j) for the inscribed angle, (d_j-1, x_j+1 - x_j-1) for the
+        # triangle's area; their cross and dot products as _angle_between computes them
         here = p[1:-1]
         iseg = seg[1:-1]
-        uv = np.empty((2, 2, n_pts - 2, 2))
+        uv = np.empty((2, 3, n_pts - 2, 2))
         uv[0, 0], uv[1, 0] = d[:-1], d[1:]
         uv[0, 1] = p[starts[iseg]] - here
         uv[1, 1] = p[ends[iseg]] - here
+        uv[0, 2] = d[:-1]
+        d2 = uv[1, 2]
+        np.subtract(p[2:], p[:-2], out=d2)
         cu, cv = uv[0], uv[1]
         cross = cu[..., 0] * cv[..., 1] - cu[..., 1] * cv[..., 0]
         dot = cu[..., 0] * cv[..., 0] + cu[..., 1] * cv[..., 1]
-        w1[1:-1, 4:6] = np.abs(np.arctan2(cross, dot)).T
-        w1[starts, 3:] = 0.0
-        w1[ends, 3:] = 0.0
+        w1[1:-1, 4:6] = np.abs(np.arctan2(cross[:2], dot[:2])).T
+        denom = steps[:-1] * steps[1:] * np.hypot(d2[:, 0], d2[:, 1])
+        # 4 A / (abc) with A = area2 / 2
+        w1[1:-1, 3] = np.divide(2.0 * np.abs(cross[2]), denom, out=np.zeros_like(denom),
+                                where=denom > 1e-12)
+        w1[edges, 3:6] = 0.0
     w1[ends, 2] = 0.0
     s1 = _pair_sums(w1, seg, m, bins)
     mean = s1[:, :2] / nf[:, None]
     length = s1[:, 2]
-    mean_step = np.divide(length, nf - 1, out=np.zeros(m), where=more)
-    ins_mean = s1[:, 5] / n_in
+    mean_step = length / n_less1
+    out[:, 9:12] = s1[:, 3:6] / n_in[:, None]
+    ins_mean = out[:, 11]
 
     # pass 2: deviations from the mean and the median, the circle fit's sums, the spreads of
     # the steps and of the inscribed angles
-    dev = p - mean[seg]
-    sq = dev * dev
-    u, v = dev[:, 0], dev[:, 1]
-    rhs = -(sq[:, 0] + sq[:, 1])
     w2 = np.empty((n_pts, 12))
-    w2[:, 0] = sq[:, 0] + sq[:, 1]
+    dev = w2[:, 5:7]
+    np.subtract(p, mean[seg], out=dev)
+    sq = w2[:, 2:4]
+    np.multiply(dev, dev, out=sq)
+    u, v = dev[:, 0], dev[:, 1]
+    np.add(sq[:, 0], sq[:, 1], out=w2[:, 0])
+    rhs = w2[:, 9]
+    np.negative(w2[:, 0], out=rhs)
     w2[:, 1] = np.hypot(*(p - _medians(p, seg, starts, n)[seg]).T)
-    w2[:, 2:4] = sq
-    w2[:, 4] = u * v
-    w2[:, 5:7] = dev
-    w2[:, 7] = u * rhs
-    w2[:, 8] = v * rhs
-    w2[:, 9] = rhs
+    np.multiply(u, v, out=w2[:, 4])
+    np.multiply(u, rhs, out=w2[:, 7])
+    np.multiply(v, rhs, out=w2[:, 8])
     w2[:-1, 10] = (steps - mean_step[seg[:-1]]) ** 2
-    w2[ends, 10] = 0.0
     w2[:, 11] = (w1[:, 5] - ins_mean[seg]) ** 2
-    w2[starts, 11] = 0.0
-    w2[ends, 11] = 0.0
+    w2[ends, 10] = 0.0
+    w2[edges, 11] = 0.0
     s2 = _pair_sums(w2, seg, m, bins)
 
     out[:, 0] = nf
-    out[:, 1] = np.sqrt(np.divide(s2[:, 0], nf - 1, out=np.zeros(m), where=more))
+    out[:, 1] = np.sqrt(s2[:, 0] / n_less1)
     out[:, 2] = s2[:, 1] / nf
     out[:, 3] = np.hypot(*(p[ends] - p[starts]).T)
     sxx, syy, sxy = s2[:, 2], s2[:, 3], s2[:, 4]
     lam = (sxx + syy) / 2.0 - np.sqrt(((sxx - syy) / 2.0) ** 2 + sxy**2)
-    linearity = np.where(three, np.maximum(lam, 0.0), 0.0)
+    linearity = np.where(n > 2, np.maximum(lam, 0.0), 0.0)
     out[:, 4] = linearity
-    out[:, 5], out[:, 6] = _circle_fits(u, v, seg, m, nf, s2, linearity)
+    out[:, 5], out[:, 6] = _circle_fits(dev, seg, m, nf, s2, linearity)
     out[:, 7] = length
-    var_step = np.divide(s2[:, 10], nf - 1, out=np.zeros(m), where=more)
-    out[:, 8] = np.where(three, np.sqrt(var_step), 0.0)
-    out[:, 9] = s1[:, 3] / n_in
-    out[:, 10] = s1[:, 4] / n_in
-    out[:, 11] = np.where(three, ins_mean, 0.0)
-    out[:, 12] = np.where(three, np.sqrt(s2[:, 11] / n_in), 0.0)
+    out[:, 8] = np.sqrt(s2[:, 10] / n_less1)
+    out[:, 12] = np.sqrt(s2[:, 11] / n_in)
     out[:, 13] = np.hypot(mean[:, 0], mean[:, 1])
     out[:, 14] = out[:, 13] / nf
     # the beams outside each end, in the ranges padded with an invalid beam at either end
@@ -372,7 +368,7 @@ def scan_features(scan: Scan, clusters: LegClusters) -> FloatArray:
     padded = np.empty(r.size + 2)
     padded[0] = padded[-1] = np.nan
     padded[1:-1] = r
-    ends_b = np.concatenate([beams[starts], beams[ends]]) + 1
+    ends_b = beams[edges] + 1
     outside = padded[ends_b + np.repeat([-1, 1], m)]
     with np.errstate(invalid="ignore"):
         out[:, 15:17] = (outside < padded[ends_b]).reshape(2, m).T
@@ -391,11 +387,11 @@ def _medians(p: FloatArray, seg: IntArray, starts: IntArray, n: IntArray) -> Flo
     return (padded[rows, :, (n - 1) // 2] + padded[rows, :, n // 2]) / 2.0
 
 
-def _circle_fits(u: FloatArray, v: FloatArray, seg: IntArray, m: int, nf: FloatArray,
+def _circle_fits(dev: FloatArray, seg: IntArray, m: int, nf: FloatArray,
                  s2: FloatArray, linearity: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Kasa fits of every cluster at once, on points (u, v) centred on their mean (better
-    conditioned; the circle is the same), from the sums of pass 2 of :func:`scan_features`.
-    Degenerate systems (collinear points, n < 3) get the cap."""
+    """Kasa fits of every cluster at once, on points ``dev`` (u, v) centred on their mean
+    (better conditioned; the circle is the same), from the sums of pass 2 of
+    :func:`scan_features`. Degenerate systems (collinear points, n < 3) get the cap."""
     ata = np.empty((m, 3, 3))
     ata[:, 0, 0] = s2[:, 2]
     ata[:, 1, 1] = s2[:, 3]
@@ -403,16 +399,17 @@ def _circle_fits(u: FloatArray, v: FloatArray, seg: IntArray, m: int, nf: FloatA
     ata[:, 0, 2] = ata[:, 2, 0] = s2[:, 5]
     ata[:, 1, 2] = ata[:, 2, 1] = s2[:, 6]
     ata[:, 2, 2] = nf
-    atb = s2[:, 7:10]
     det = np.linalg.det(ata)
-    scale = (s2[:, 2] + s2[:, 3] + nf) ** 3  # the trace, cubed
-    ok = (nf >= 3) & np.isfinite(det) & (det > 1e-12 * np.maximum(scale, 1e-300))
+    # the trace (at least n >= 3 where it matters), cubed: the scale det is compared with;
+    # a NaN det fails the comparison
+    ok = (nf >= 3) & (det > 1e-12 * (s2[:, 2] + s2[:, 3] + nf) ** 3)
     safe = np.where(ok[:, None, None], ata, _EYE3)
-    sol = np.linalg.solve(safe, atb[:, :, None])[:, :, 0]
-    uc, vc = -sol[:, 0] / 2.0, -sol[:, 1] / 2.0
-    r2 = uc * uc + vc * vc - sol[:, 2]
+    sol = np.linalg.solve(safe, s2[:, 7:10, None])[:, :, 0]
+    centre = sol[:, :2] / -2.0
+    r2 = (centre * centre).sum(axis=1) - sol[:, 2]
     ok &= np.isfinite(r2) & (r2 > 0) & (r2 <= RADIUS_CAP_M**2)
     radius = np.where(ok, np.sqrt(np.where(ok, r2, 1.0)), RADIUS_CAP_M)
-    res = radius[seg] - np.hypot(u - uc[seg], v - vc[seg])
+    off = dev - centre[seg]
+    res = radius[seg] - np.hypot(off[:, 0], off[:, 1])
     circ = np.where(ok, np.bincount(seg, weights=res * res, minlength=m), linearity)
     return circ, radius
