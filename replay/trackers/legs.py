@@ -197,26 +197,26 @@ class _Grid:
             return
         # the polygon: part k (a run of consecutive valid beams) goes between two origins
         part = np.zeros(n_pts, dtype=np.int64)
-        part[1:] = np.cumsum(np.diff(beams) > 1)
+        np.cumsum(np.diff(beams) > 1, out=part[1:])
         n_parts = int(part[-1]) + 1
         poly = np.empty((n_pts + 2 * n_parts, 2))
         poly[:] = (origin - self.origin) / self.res
         scaled = (points - self.origin) / self.res
         poly[np.arange(n_pts) + 2 * part + 1] = scaled
         fixed = np.round(poly[:, ::-1] * 16.0).astype(np.int32)  # (x=col, y=row), 4 bits
+        vertices = fixed.reshape(-1, 1, 2)
         mask = np.zeros((self.n, self.n), dtype=np.uint8)
-        cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+        cv2.fillPoly(mask, [vertices], 1, lineType=cv2.LINE_8, shift=4)
         # cells of the returns, as cells() computes them
         ij = np.floor(scaled).astype(np.int64)
         inside = (ij.view(np.uint64) < self.n).all(axis=1)  # a negative index wraps: outside
         flat = ij[:, 0] * self.n + ij[:, 1]
         mask.reshape(-1)[flat[inside]] = 0
         clamp = self.cfg.grid_clamp_logodds
-        # the fill lies within its vertices' bounding box (a cell of margin for the rounding)
-        lo_rc = np.floor(poly.min(axis=0)).astype(np.int64) - 1
-        hi_rc = np.ceil(poly.max(axis=0)).astype(np.int64) + 2
-        r0, c0 = (int(v) for v in np.clip(lo_rc, 0, self.n))
-        r1, c1 = (int(v) for v in np.clip(hi_rc, 0, self.n))
+        # the fill lies within its vertices' bounding box (in 1/16 cells; a cell of margin)
+        x, y, w, h = cv2.boundingRect(vertices)
+        r0, r1 = max(0, (y >> 4) - 1), min(self.n, ((y + h) >> 4) + 2)
+        c0, c1 = max(0, (x >> 4) - 1), min(self.n, ((x + w) >> 4) + 2)
         free = mask[r0:r1, c0:c1].view(bool)
         box = self.logodds[r0:r1, c0:c1]
         box[free] = np.maximum(box[free] + self._free_step, -clamp)
