@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 from person_frames import Scene, make_frames
@@ -15,7 +16,7 @@ from replay.legs_config import LegsConfig
 from replay.rig import load_profile
 from replay.trackers import State, create, names
 from replay.trackers.base import Event
-from replay.trackers.legs import LegsStep, LegsTracker
+from replay.trackers.legs import LegsStep, LegsTracker, _Grid
 from replay.types import Frame, Pose2D, Scan, Truth
 
 NS = 1_000_000_000
@@ -212,3 +213,62 @@ def test_empty_and_invalid_scans() -> None:
         f.scan, ranges_m=np.full(BEAMS, np.nan)), pose=None) for f in frames]
     steps = run(blank)
     assert all(s.state == State.INIT and not s.tracks and len(s.p_leg) == 0 for s in steps)
+
+
+def reference_grid_update(grid: _Grid, origin: np.ndarray, points: np.ndarray,
+                          beams: np.ndarray, hits: np.ndarray) -> None:
+    """The grid update written plainly: fill the whole scan polygon, drop the returns' cells,
+    add the steps to every free and hit cell, clamp the whole grid."""
+    n = grid.n
+    parts = np.split((points - grid.origin) / grid.res, np.flatnonzero(np.diff(beams) > 1) + 1)
+    o = (origin - grid.origin) / grid.res
+    poly = np.concatenate([np.vstack([o, part, o]) for part in parts])
+    mask = np.zeros((n, n), dtype=np.uint8)
+    cv2.fillPoly(mask, [np.round(poly[:, ::-1] * 16.0).astype(np.int32).reshape(-1, 1, 2)], 1,
+                 lineType=cv2.LINE_8, shift=4)
+    free = mask.reshape(-1).astype(bool)
+    flat, inside = grid.cells(points)
+    hit = np.zeros(n * n, dtype=bool)
+    hit[flat[inside & hits]] = True
+    free[flat[inside]] = False
+    lo = grid.logodds.reshape(-1)
+    lo[free] += grid.cfg.grid_free_logodds
+    lo[hit] += grid.cfg.grid_hit_logodds
+    clamp = grid.cfg.grid_clamp_logodds
+    np.clip(lo, -clamp, clamp, out=lo)
+
+
+def test_the_grid_update_equals_the_plain_full_grid_update() -> None:
+    # scans from inside the grid and near its edge (the polygon leaves the grid), with runs of
+    # invalid beams, repeated so cells saturate at both clamps
+    rng = np.random.default_rng(5)
+    cfg = LegsConfig(grid_side_m=4.0)
+    grids = []
+    for centre in ([0.0, 0.0], [1.7, -1.2]):
+        fast, ref = _Grid(cfg, np.zeros(2)), _Grid(cfg, np.zeros(2))
+        for _ in range(15):
+            angles = np.linspace(-2.0, 2.0, 300)
+            ranges = rng.uniform(0.3, 3.5, 300)
+            ranges[:60] = 1.2  # a wall seen every scan: its cells reach the upper clamp
+            keep = np.flatnonzero((rng.random(300) > 0.2) | (np.arange(300) < 60))
+            origin = np.asarray(centre, dtype=np.float64)
+            pts = origin + ranges[keep, None] * np.stack([np.cos(angles[keep]),
+                                                          np.sin(angles[keep])], axis=1)
+            hits = (rng.random(len(keep)) > 0.3) | (keep < 60)
+            fast.update(origin, pts, keep, hits)
+            reference_grid_update(ref, origin, pts, keep, hits)
+            np.testing.assert_array_equal(fast.logodds, ref.logodds)
+        grids.append(fast.logodds)
+    # from the centre both clamps were reached (from near the edge the wall is off the grid)
+    assert grids[0].min() == -cfg.grid_clamp_logodds
+    assert grids[0].max() == cfg.grid_clamp_logodds
+
+
+def test_points_from_the_cached_beam_table_equal_the_scans_own() -> None:
+    tracker = LegsTracker()
+    tracker.reset(RIG, LegsConfig())
+    for frame in frames_of(lambda t: TABLE, 3) + frames_of(lambda t: TABLE, 2, seed=1):
+        scan = dataclasses.replace(frame.scan)  # a fresh Scan: no points_xy made yet
+        valid, pts = tracker._valid_points(scan)
+        np.testing.assert_array_equal(valid, np.flatnonzero(scan.valid))
+        np.testing.assert_array_equal(pts, scan.points_xy[valid])
