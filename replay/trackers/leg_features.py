@@ -46,6 +46,7 @@ Interior-point features (9 .. 12) are 0 for clusters with fewer than 3 points.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,7 +106,8 @@ def _pair_sums(values: FloatArray, seg: IntArray, m: int,
     k = values.shape[1]
     if idx is None:
         idx = (seg[:, None] * k + np.arange(k)).ravel()
-    return np.bincount(idx, weights=values.ravel(), minlength=m * k).reshape(m, k)
+    sums = np.bincount(idx, weights=values.ravel(), minlength=m * k)
+    return np.asarray(sums, dtype=np.float64).reshape(m, k)
 
 
 def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: int,
@@ -143,7 +145,7 @@ def cluster_legs(scan: Scan, *, join_m: float, window_beams: int, min_points: in
     all_b, all_p = beams[sel], pts[sel]
     n = sizes[kept]
     bounds = np.concatenate([[0], np.cumsum(n)]).tolist()
-    cuts = list(zip(bounds[:-1], bounds[1:], strict=True))
+    cuts = list(itertools.pairwise(bounds))
     cents = np.stack([cx[kept], cy[kept]], axis=1)
     return LegClusters(tuple(all_b[a:b] for a, b in cuts), tuple(all_p[a:b] for a, b in cuts),
                        cents, labels_all, all_b, all_p, n)
