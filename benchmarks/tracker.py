@@ -124,9 +124,10 @@ def main() -> None:
         "camera MIL update", "LRF MIL update")}
 
     # Stages timed one by one around the tracked point.
-    first = next(f for f in frames if nearest_object(f.scan, cfg.init) is not None)
+    first = next((f for f in frames if nearest_object(f.scan, cfg.init) is not None), frames[0])
     centroid = nearest_object(first.scan, cfg.init)
-    assert centroid is not None
+    if centroid is None:  # nothing in alg1's init sector: time the stages at a point ahead
+        centroid = np.array([1.5, 0.0])
     psi = round_px(laser_to_px(centroid, lrf))[0]
     offsets = np.vstack([[0, 0], sunflower_offsets(cfg.K, cfg.epsilon)])
     ref = patch_features(patch_stack(lrf_image(first.scan, lrf), [psi], lrf.d), cfg)
