@@ -84,7 +84,7 @@ from replay.lrf_image import laser_to_px, round_px
 from replay.rig import Rig
 from replay.trackers.base import Event, PersonTrack, State, TrackStep, register
 from replay.trackers.leg_features import LegClusters, cluster_legs, scan_features
-from replay.types import FloatArray, Frame
+from replay.types import FloatArray, Frame, Scan
 
 IntArray = npt.NDArray[np.int64]
 _BIG = 1e9
@@ -130,7 +130,8 @@ class LegsStep(TrackStep):
 class _Person:
     pid: int
     legs: list[int]
-    xy: FloatArray
+    #: Odom position: the mean of its legs'.
+    xy: tuple[float, float]
 
 
 class _Grid:
@@ -149,12 +150,18 @@ class _Grid:
                       int(cfg.grid_clamp_logodds * self._q) + 2)
         self._lut = np.round(255.0 / (1.0 + np.exp(-k / self._q))).astype(np.uint8)
         self._lut_off = -int(k[0])
+        #: the log-odds steps of a free and of a hit cell, in the grid's own dtype
+        self._free_step = np.float32(cfg.grid_free_logodds)
+        self._hit_step = np.float32(cfg.grid_hit_logodds)
 
     def recentre(self, centre: FloatArray) -> None:
-        shift = np.round((centre - (self.origin + self.n * self.res / 2.0)) / self.res)
-        if np.max(np.abs(shift)) * self.res < self.cfg.grid_side_m / 4.0:
+        (cx, cy), (ox, oy) = centre.tolist(), self.origin.tolist()
+        half = self.n * self.res / 2.0
+        # round() halves to even, as np.round does
+        di, dj = round((cx - (ox + half)) / self.res), round((cy - (oy + half)) / self.res)
+        if max(abs(di), abs(dj)) * self.res < self.cfg.grid_side_m / 4.0:
             return
-        di, dj = int(shift[0]), int(shift[1])
+        shift = np.array([di, dj], dtype=np.float64)
         out = np.zeros_like(self.logodds)
         n = self.n
         src = self.logodds[max(0, di):n + min(0, di), max(0, dj):n + min(0, dj)]
@@ -180,35 +187,56 @@ class _Grid:
         is free.
 
         The free area is the scan polygon (the origin, then the returns in beam order, back to
-        the origin across every run of invalid beams) filled with OpenCV, less the hit cells:
-        one raster fill instead of a walk along every beam.
+        the origin across every run of invalid beams) filled with OpenCV, less the cells of the
+        returns (no evidence: the polygon's edge runs there): one raster fill instead of a walk
+        along every beam. Free cells only fall and hit cells only rise, so each side needs only
+        its own end of the clamp.
         """
-        if len(points) == 0:
+        n_pts = len(points)
+        if n_pts == 0:
             return
-        size = self.n * self.n
-        gap = np.flatnonzero(np.diff(beams) > 1) + 1
-        parts = np.split((points - self.origin) / self.res, gap)
-        o = (origin - self.origin) / self.res
-        poly = np.concatenate([np.vstack([o, part, o]) for part in parts])
+        # the polygon: part k (a run of consecutive valid beams) goes between two origins
+        part = np.zeros(n_pts, dtype=np.int64)
+        np.cumsum(np.diff(beams) > 1, out=part[1:])
+        n_parts = int(part[-1]) + 1
+        poly = np.empty((n_pts + 2 * n_parts, 2))
+        poly[:] = (origin - self.origin) / self.res
+        scaled = (points - self.origin) / self.res
+        poly[np.arange(n_pts) + 2 * part + 1] = scaled
         fixed = np.round(poly[:, ::-1] * 16.0).astype(np.int32)  # (x=col, y=row), 4 bits
+        vertices = fixed.reshape(-1, 1, 2)
         mask = np.zeros((self.n, self.n), dtype=np.uint8)
-        cv2.fillPoly(mask, [fixed.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
-        free = mask.reshape(-1).astype(bool)
-        hit = np.zeros(size, dtype=bool)
-        hflat, hin = self.cells(points[hits])
-        hit[hflat[hin]] = True
-        # the cells around a return (where the polygon's edge runs) are not evidence of free
-        allr, allin = self.cells(points)
-        free[allr[allin]] = False
-        free &= ~hit
+        cv2.fillPoly(mask, [vertices], 1, lineType=cv2.LINE_8, shift=4)
+        # cells of the returns, as cells() computes them
+        ij = np.floor(scaled).astype(np.int64)
+        inside = (ij.view(np.uint64) < self.n).all(axis=1)  # a negative index wraps: outside
+        flat = ij[:, 0] * self.n + ij[:, 1]
+        mask.reshape(-1)[flat[inside]] = 0
+        clamp = self.cfg.grid_clamp_logodds
+        # the fill lies within its vertices' bounding box (in 1/16 cells; a cell of margin)
+        x, y, w, h = cv2.boundingRect(vertices)
+        r0, r1 = max(0, (y >> 4) - 1), min(self.n, ((y + h) >> 4) + 2)
+        c0, c1 = max(0, (x >> 4) - 1), min(self.n, ((x + w) >> 4) + 2)
+        free = mask[r0:r1, c0:c1].view(bool)
+        box = self.logodds[r0:r1, c0:c1]
+        box[free] = np.maximum(box[free] + self._free_step, -clamp)
+        # a cell hit twice gets one step: its new value is computed once from the old one
+        hit = flat[inside & hits]
         lo = self.logodds.reshape(-1)
-        lo[free] += self.cfg.grid_free_logodds
-        lo[hit] += self.cfg.grid_hit_logodds
-        np.clip(lo, -self.cfg.grid_clamp_logodds, self.cfg.grid_clamp_logodds, out=lo)
+        lo[hit] = np.minimum(lo[hit] + self._hit_step, clamp)
 
     def image(self) -> npt.NDArray[np.uint8]:
         q = np.rint(self.logodds * self._q).astype(np.int64) + self._lut_off
         return self._lut[q]
+
+
+def _inv2(s: FloatArray) -> FloatArray:
+    """Inverses of a stack of 2 x 2 matrices (T, 2, 2), by the adjugate."""
+    a, b, c, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
+    out = np.empty_like(s)
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = d, -b, -c, a
+    out /= (a * d - b * c)[:, None, None]
+    return out
 
 
 @register("legs")
@@ -238,65 +266,103 @@ class LegsTracker:
         self._people: dict[int, _Person] = {}
         self._leg_person: dict[int, int] = {}
         #: Candidate pairs of free legs: midpoint when they came together, sum of gaps, scans.
-        self._pair_start: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
+        self._pair_start: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
         self._grid: _Grid | None = None
         self._last_ns: int | None = None
         self._target: int | None = None
         self._ever = False
         r = config.meas_std_m**2
         self._r = np.diag([r, r])
+        self._laser_affine: tuple[FloatArray, FloatArray] | None = None
+        self._a = self._a_inv = np.eye(2)
+        self._b = np.zeros(2)
+        self._rot_t = np.eye(2)
+        self._kalman_dt: float | None = None
+        self._trig: tuple[tuple[float, float, int], FloatArray] | None = None
 
     # ------------------------------------------------------------------ frames
 
-    def _to_odom(self, frame: Frame, xy_laser: FloatArray) -> FloatArray:
-        base = self._rig.laser_to_base(xy_laser)[:, :2]
-        return frame.pose.to_odom(base) if frame.pose is not None else base
-
-    def _rotate_to_laser(self, frame: Frame, v_odom: FloatArray) -> FloatArray:
-        """Odom-frame vectors (velocities) in the laser frame."""
-        yaw = self._rig.laser_in_base.yaw_rad + (frame.pose.yaw_rad if frame.pose else 0.0)
+    def _frame_maps(self, frame: Frame) -> None:
+        """The laser-plane -> odom map of this frame as ``xy @ a.T + b`` (and its inverse), the
+        rig's laser pose composed with the robot's pose once, instead of both per call."""
+        if self._laser_affine is None:
+            # Rig.laser_to_base of laser-plane points (z = 0), keeping x and y
+            t = self._rig.laser_in_base
+            self._laser_affine = (t.rotation[:2, :2].copy(), t.translation[:2].copy())
+        a, b = self._laser_affine
+        pose = frame.pose
+        if pose is not None:
+            c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            (a00, a01), (a10, a11) = a.tolist()
+            b0, b1 = b.tolist()
+            a = np.array([[c * a00 - s * a10, c * a01 - s * a11],
+                          [s * a00 + c * a10, s * a01 + c * a11]])
+            b = np.array([c * b0 - s * b1 + pose.x_m, s * b0 + c * b1 + pose.y_m])
+        self._a, self._b = a, b
+        (a00, a01), (a10, a11) = a.tolist()
+        det = a00 * a11 - a01 * a10
+        self._a_inv = np.array([[a11 / det, -a01 / det], [-a10 / det, a00 / det]])
+        yaw = self._rig.laser_in_base.yaw_rad + (pose.yaw_rad if pose else 0.0)
         c, s = math.cos(yaw), math.sin(yaw)
-        v = np.asarray(v_odom, dtype=np.float64).reshape(-1, 2)
-        return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]])
+        #: odom -> laser rotation of row vectors: v @ _rot_t = (c vx + s vy, -s vx + c vy)
+        self._rot_t = np.array([[c, -s], [s, c]])
+        #: a Kalman state row (x, y, vx, vy) in odom -> position and velocity in the laser frame
+        self._m4 = np.zeros((4, 4))
+        self._m4[:2, :2] = self._a_inv.T
+        self._m4[2:, 2:] = self._rot_t
+        self._off4 = np.zeros(4)
+        self._off4[:2] = -(self._b @ self._a_inv.T)
 
-    def _to_laser(self, frame: Frame, xy_odom: FloatArray) -> FloatArray:
-        pts = np.asarray(xy_odom, dtype=np.float64).reshape(-1, 2)
-        base = frame.pose.from_odom(pts) if frame.pose is not None else pts
-        return self._rig.base_to_laser(np.column_stack([base, np.zeros(len(base))]))
+    def _to_odom(self, xy_laser: FloatArray) -> FloatArray:
+        return np.asarray(xy_laser @ self._a.T + self._b, dtype=np.float64)
 
     # ------------------------------------------------------------------ Kalman
 
     def _predict(self, dt: float) -> None:
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q = self._cfg.accel_std_mps2**2
-        g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+        if dt != self._kalman_dt:  # recordings mostly keep one scan period: made once
+            f = np.eye(4)
+            f[0, 2] = f[1, 3] = dt
+            q = self._cfg.accel_std_mps2**2
+            g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+            self._kalman_dt, self._f, self._q = dt, f, q * (g @ g.T)
+        f = self._f
         self._x = self._x @ f.T
-        self._p = f @ self._p @ f.T + q * (g @ g.T)
+        self._p = f @ self._p @ f.T + self._q
 
     def _costs(self, cents: FloatArray) -> FloatArray:
         """(T, M) squared Mahalanobis distances, gated entries at _BIG."""
         if len(self._ids) == 0 or len(cents) == 0:
             return np.full((len(self._ids), len(cents)), _BIG)
-        s = self._p[:, :2, :2] + self._r
-        s_inv = np.linalg.inv(s)
+        s_inv = _inv2(self._p[:, :2, :2] + self._r)
         res = cents[None, :, :] - self._x[:, None, :2]
-        d2 = np.einsum("tmi,tij,tmj->tm", res, s_inv, res)
-        far = np.hypot(res[..., 0], res[..., 1]) > self._cfg.gate_max_m
+        rx, ry = res[..., 0], res[..., 1]
+        d2 = (s_inv[:, 0, 0, None] * rx * rx + (s_inv[:, 0, 1] + s_inv[:, 1, 0])[:, None] * rx * ry
+              + s_inv[:, 1, 1, None] * ry * ry)
+        far = np.hypot(rx, ry) > self._cfg.gate_max_m
         return np.where((d2 > self._cfg.gate_chi2) | far, _BIG, d2)
 
     def _update(self, rows: IntArray, z: FloatArray) -> None:
         if len(rows) == 0:
             return
         p = self._p[rows]
-        s = p[:, :2, :2] + self._r
-        k = p[:, :, :2] @ np.linalg.inv(s)
-        self._x[rows] = self._x[rows] + np.einsum("tij,tj->ti", k, z - self._x[rows, :2])
-        h = np.zeros((2, 4))
-        h[0, 0] = h[1, 1] = 1.0
-        self._p[rows] = (np.eye(4) - k @ h) @ p
+        k = p[:, :, :2] @ _inv2(p[:, :2, :2] + self._r)
+        x = self._x[rows]
+        self._x[rows] = x + (k @ (z - x[:, :2])[:, :, None])[:, :, 0]
+        self._p[rows] = p - k @ p[:, :2, :]  # (I - K H) P with H = [I 0]
 
     # ------------------------------------------------------------------ step
+
+    def _valid_points(self, scan: Scan) -> tuple[IntArray, FloatArray]:
+        """The valid beams and their laser-frame points (``scan.points_xy[valid]``), with the
+        beams' cos and sin kept while the beam layout stays the same."""
+        valid = np.flatnonzero(scan.valid)
+        if "points_xy" in scan.__dict__:  # already made for another tracker
+            return valid, scan.points_xy[valid]
+        key = (scan.angle_min, scan.angle_increment, scan.ranges_m.size)
+        if self._trig is None or self._trig[0] != key:
+            angles = scan.angles
+            self._trig = (key, np.stack([np.cos(angles), np.sin(angles)], axis=1))
+        return valid, scan.ranges_m[valid, None] * self._trig[1][valid]
 
     def step(self, frame: Frame) -> LegsStep:
         cfg = self._cfg
@@ -304,13 +370,15 @@ class LegsTracker:
         dt = 0.1 if self._last_ns is None else min(1.0, max(1e-3, (
             frame.stamp_ns - self._last_ns) / 1e9))
         self._last_ns = frame.stamp_ns
+        self._frame_maps(frame)
+        valid, valid_xy = self._valid_points(scan)
         clusters = cluster_legs(scan, join_m=cfg.cluster_join_m,
                                 window_beams=cfg.cluster_window_beams,
-                                min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m)
+                                min_points=cfg.min_points, max_range_m=cfg.max_detect_range_m,
+                                points_xy=valid_xy, valid_beams=valid)
         p_leg = self._forest.predict(scan_features(scan, clusters))
-        cents = (self._to_odom(frame, clusters.centroids_xy_m) if len(clusters)
-                 else np.zeros((0, 2)))
-        origin = self._to_odom(frame, np.zeros((1, 2)))[0]
+        cents = self._to_odom(clusters.centroids_xy_m)
+        origin = self._b
         if self._grid is None:
             self._grid = _Grid(cfg, origin)
         self._grid.recentre(origin)
@@ -329,22 +397,21 @@ class LegsTracker:
             leg_cost[rows] = cost[rows, cols]
             self._update(rows.astype(np.int64), cents[cols])
         g = cfg.confidence_gain
-        p_match = np.where(matched_cluster >= 0, p_leg[np.maximum(matched_cluster, 0)]
-                           if len(p_leg) else 0.0, 0.0)
+        p_match = np.append(p_leg, 0.0)[matched_cluster]  # unmatched (-1): the appended 0
         self._conf = (1.0 - g) * self._conf + g * p_match
 
         # delete
-        std = np.sqrt(np.maximum(self._p[:, 0, 0], self._p[:, 1, 1])) if len(self._ids) else (
-            np.zeros(0))
+        std = np.sqrt(np.maximum(self._p[:, 0, 0], self._p[:, 1, 1]))
         alive = (self._conf >= cfg.min_confidence) & (std <= cfg.max_std_m)
         dead = set(self._ids[~alive].tolist())
-        self._keep(alive)
-        matched_cluster, leg_cost = matched_cluster[alive], leg_cost[alive]
+        if dead:
+            self._keep(alive)
+            matched_cluster, leg_cost = matched_cluster[alive], leg_cost[alive]
 
         # new tracks
         used = set(matched_cluster[matched_cluster >= 0].tolist())
-        fresh = [m for m in range(len(clusters))
-                 if m not in used and p_leg[m] >= cfg.new_track_min_p]
+        fresh = [m for m, p in enumerate(p_leg.tolist())
+                 if m not in used and p >= cfg.new_track_min_p]
         if fresh:
             fresh_a = np.asarray(fresh, dtype=np.int64)
             fresh_a = fresh_a[~self._grid.static(cents[fresh_a])]
@@ -355,14 +422,17 @@ class LegsTracker:
         self._update_people(dead)
 
         # the grid: every return not in a cluster of a person's leg is a hit
-        valid = np.flatnonzero(scan.valid)
-        person_clusters = {int(matched_cluster[i]) for i, tid in enumerate(self._ids.tolist())
-                           if tid in self._leg_person and matched_cluster[i] >= 0}
+        person_clusters = [c for tid, c in zip(self._ids.tolist(), matched_cluster.tolist(),
+                                               strict=True)
+                           if c >= 0 and tid in self._leg_person]
         if len(valid):
-            pts = self._to_odom(frame, scan.points_xy[valid])
-            lab = clusters.labels[valid]
-            hits = ~np.isin(lab, list(person_clusters)) if person_clusters else np.ones(
-                len(valid), dtype=bool)
+            pts = self._to_odom(valid_xy)
+            if person_clusters:
+                in_person = np.zeros(len(clusters) + 1, dtype=bool)
+                in_person[np.asarray(person_clusters) + 1] = True
+                hits = ~in_person[clusters.labels[valid] + 1]
+            else:
+                hits = np.ones(len(valid), dtype=bool)
             self._grid.update(origin, pts, valid, hits)
 
         return self._output(frame, clusters, p_leg, matched_cluster, leg_cost)
@@ -390,14 +460,19 @@ class LegsTracker:
     def _update_people(self, dead: set[int]) -> None:
         cfg = self._cfg
         assert self._grid is not None
-        pos = {int(t): self._x[i, :2] for i, t in enumerate(self._ids.tolist())}
+        # plain floats: a handful of legs, so numpy per pair would cost more than the arithmetic
+        pos = dict(zip(self._ids.tolist(), map(tuple, self._x[:, :2].tolist()), strict=True))
+
+        def dist(p: tuple[float, float], q: tuple[float, float]) -> float:
+            return math.hypot(p[0] - q[0], p[1] - q[1])
+
         for pid in sorted(self._people):
             person = self._people[pid]
             person.legs = [leg for leg in person.legs if leg not in dead]
             if len(person.legs) == 2:
                 a, b = person.legs
-                if np.hypot(*(pos[a] - pos[b])) > cfg.max_pair_dist_m:
-                    far = max(person.legs, key=lambda leg: float(np.hypot(*(pos[leg] - person.xy))))
+                if dist(pos[a], pos[b]) > cfg.max_pair_dist_m:
+                    far = max(person.legs, key=lambda leg: dist(pos[leg], person.xy))
                     person.legs.remove(far)
             if not person.legs:
                 del self._people[pid]
@@ -409,23 +484,25 @@ class LegsTracker:
             if len(person.legs) != 1:
                 continue
             own = pos[person.legs[0]]
-            best = min(unpaired, key=lambda t: float(np.hypot(*(pos[t] - own))), default=None)
-            if best is not None and np.hypot(*(pos[best] - own)) <= cfg.max_pair_dist_m:
+            best = min(unpaired, key=lambda t: dist(pos[t], own), default=None)
+            if best is not None and dist(pos[best], own) <= cfg.max_pair_dist_m:
                 person.legs.append(best)
                 unpaired.remove(best)
                 self._leg_person[best] = pid
         # candidate pairs of free legs: a person once their midpoint has moved far enough
-        alive_pairs: dict[tuple[int, int], tuple[FloatArray, float, int]] = {}
+        alive_pairs: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
         ranked = []
         for i, a in enumerate(unpaired):
+            pa = pos[a]
             for b in unpaired[i + 1:]:
-                gap = float(np.hypot(*(pos[a] - pos[b])))
+                pb = pos[b]
+                gap = dist(pa, pb)
                 if gap > cfg.max_pair_dist_m:
                     continue
-                mid = (pos[a] + pos[b]) / 2.0
+                mid = ((pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0)
                 start, gap_sum, n = self._pair_start.get((a, b), (mid, 0.0, 0))
                 alive_pairs[(a, b)] = (start, gap_sum + gap, n + 1)
-                moved = float(np.hypot(*(mid - start))) >= cfg.pair_travel_m
+                moved = dist(mid, start) >= cfg.pair_travel_m
                 ranked.append(((gap_sum + gap) / (n + 1), a, b, moved))
         self._pair_start = alive_pairs
         # Each free leg goes to the candidate pair that stayed closest on average (two people
@@ -437,23 +514,30 @@ class LegsTracker:
             if a in taken or b in taken:
                 continue
             taken.update((a, b))
-            if not moved or self._grid.static(np.stack([pos[a], pos[b]])).any():
+            if not moved or self._grid.static(np.array([pos[a], pos[b]])).any():
                 continue
             pid = self._next_person
             self._next_person += 1
-            self._people[pid] = _Person(pid, [a, b], (pos[a] + pos[b]) / 2.0)
+            self._people[pid] = _Person(pid, [a, b], (0.0, 0.0))
             self._leg_person[a] = self._leg_person[b] = pid
             self._pair_start.pop((a, b), None)
         for person in self._people.values():
-            person.xy = np.mean([pos[leg] for leg in person.legs], axis=0)
+            legs = [pos[leg] for leg in person.legs]
+            person.xy = (sum(p[0] for p in legs) / len(legs), sum(p[1] for p in legs) / len(legs))
 
     # ------------------------------------------------------------------ output
 
     def _output(self, frame: Frame, clusters: LegClusters, p_leg: FloatArray,
                 matched: IntArray, leg_cost: FloatArray) -> LegsStep:
         cfg = self._cfg
-        row = {int(t): i for i, t in enumerate(self._ids.tolist())}
+        row = {t: i for i, t in enumerate(self._ids.tolist())}
         pids = sorted(self._people)
+        # every leg track's position and velocity in the laser frame, by one product; a person
+        # is the mean of its one or two legs (plain floats: (a + b) / 2 as numpy's mean)
+        legs_l = (self._x @ self._m4 + self._off4).tolist()
+        idx_p = [[row[leg] for leg in self._people[pid].legs] for pid in pids]
+        mean_p = [[sum(legs_l[i][j] for i in idx) / len(idx) for j in range(4)] for idx in idx_p]
+        xy_p = np.array([q[:2] for q in mean_p]) if pids else np.zeros((0, 2))
         events: list[Event] = []
         state = State.TRACKING
         if self._target is not None and self._target not in self._people:
@@ -461,49 +545,35 @@ class LegsTracker:
             events.append(Event.LOST)
             state = State.LOST
         elif self._target is None:
-            self._target = self._choose(frame, pids)
+            self._target = self._choose(pids, xy_p)
             if self._target is None:
                 state = State.LOST if self._ever else State.INIT
             else:
                 events.append(Event.REACQUIRED if self._ever else Event.INIT)
                 self._ever = True
+        conf = self._conf.tolist()
+        costs_all = leg_cost.tolist()
+        matched_l = matched.tolist()
+        cand_px = (round_px(laser_to_px(xy_p, cfg.lrf)) if pids
+                   else np.zeros((0, 2), dtype=np.int64))
         tracks, cand_cost = [], []
-        target_xy = None
+        target_xy = target_px = None
         target_cost = float("nan")
         target_clusters: tuple[int, ...] = ()
-        xy_p = self._to_laser(frame, np.array([self._people[pid].xy for pid in pids])) if pids \
-            else np.zeros((0, 2))
-        for k, pid in enumerate(pids):
-            person = self._people[pid]
-            idx = [row[leg] for leg in person.legs]
-            vel = self._x[idx, 2:].mean(axis=0)
-            v_l = self._rotate_to_laser(frame, vel)[0]
-            costs = leg_cost[idx]
-            cost = float(np.nanmean(costs)) if np.isfinite(costs).any() else float("nan")
+        for k, (pid, idx, q) in enumerate(zip(pids, idx_p, mean_p, strict=True)):
+            finite = [c for c in (costs_all[i] for i in idx) if c == c]
+            cost = sum(finite) / len(finite) if finite else float("nan")
             is_target = pid == self._target
-            xy = (float(xy_p[k, 0]), float(xy_p[k, 1]))
-            tracks.append(PersonTrack(pid, xy, (float(v_l[0]), float(v_l[1])), is_target,
-                                      float(self._conf[idx].mean())))
+            xy = (q[0], q[1])
+            tracks.append(PersonTrack(pid, xy, (q[2], q[3]), is_target,
+                                      sum(conf[i] for i in idx) / len(idx)))
             cand_cost.append(cost)
             if is_target:
                 target_xy, target_cost = xy, cost
-                target_clusters = tuple(sorted(int(matched[i]) for i in idx if matched[i] >= 0))
-        legs = []
-        if len(self._ids):
-            xy_all = self._to_laser(frame, self._x[:, :2])
-            v_all = self._rotate_to_laser(frame, self._x[:, 2:])
-            for i, tid in enumerate(self._ids.tolist()):
-                legs.append(LegTrackView(int(tid), (float(xy_all[i, 0]), float(xy_all[i, 1])),
-                                         (float(v_all[i, 0]), float(v_all[i, 1])),
-                                         float(self._conf[i]), self._leg_person.get(tid, -1),
-                                         int(matched[i])))
-        cand_xy = xy_p
-        cand_px = (round_px(laser_to_px(cand_xy, cfg.lrf)) if len(cand_xy)
-                   else np.zeros((0, 2), dtype=np.int64))
-        target_px = None
-        if target_xy is not None:
-            px = round_px(laser_to_px(np.asarray([target_xy]), cfg.lrf))[0]
-            target_px = (int(px[0]), int(px[1]))
+                target_px = (int(cand_px[k, 0]), int(cand_px[k, 1]))
+                target_clusters = tuple(sorted(matched_l[i] for i in idx if matched_l[i] >= 0))
+        legs = [LegTrackView(tid, (q[0], q[1]), (q[2], q[3]), c, self._leg_person.get(tid, -1), mc)
+                for tid, q, c, mc in zip(row, legs_l, conf, matched_l, strict=True)]
         assert self._grid is not None
         every = cfg.grid_snapshot_every
         grid = self._grid.image() if every and frame.index % every == 0 else None
@@ -517,12 +587,12 @@ class LegsTracker:
             grid_res_m=self._grid.res,
         )
 
-    def _choose(self, frame: Frame, pids: list[int]) -> int | None:
-        """alg1's init rule over person tracks: the nearest in the sector and range."""
+    def _choose(self, pids: list[int], xy_laser: FloatArray) -> int | None:
+        """alg1's init rule over person tracks (laser-frame ``xy_laser``): the nearest in the
+        sector and range."""
         init = self._cfg.init
         best, best_r = None, math.inf
-        for pid in pids:
-            x, y = self._to_laser(frame, self._people[pid].xy[None, :])[0]
+        for pid, (x, y) in zip(pids, xy_laser.tolist(), strict=True):
             r = math.hypot(x, y)
             if abs(math.atan2(y, x)) <= math.radians(init.init_sector_deg) and (
                     r <= init.init_max_range_m) and r < best_r:
