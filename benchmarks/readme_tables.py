@@ -155,10 +155,12 @@ def protocol(work: Path) -> str:
     """The reduced protocol at paper defaults and with the variant, beside the paper's Table 1."""
     from replay.batch import run_batch
     from replay.config import load_config
-    from replay.protocol import run_protocol
+    from replay.protocol import columns_of, run_protocol
 
+    # the table's two columns only (replay protocol's default adds every registered tracker)
     base = run_protocol(work / "protocol", runs=2, duration_s=DURATION_S, seed=0,
-                        cfg=load_config(None), renderer=RENDERER)
+                        cfg=load_config(None), renderer=RENDERER,
+                        columns=columns_of(["alg1", "mil"]))
     var = run_batch([str(work / "protocol" / "recordings")], ["alg1", "mil"],
                     load_config(None, VARIANT_SETS), out_dir=work / "protocol_variant",
                     report=False)
