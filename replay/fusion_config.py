@@ -122,12 +122,42 @@ class FusionConfig:
     person_max_width_m: float = 0.6
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
     leg_merge_m: float = 0.675
+    #: While the target walks at least this fast (m/s) ...
+    walking_speed_mps: float = 0.3
+    #: ... two clusters more than this (m) apart across its heading are not both its legs.
+    leg_lateral_m: float = 0.35
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.
     track_max_coast_s: float = 1.0
     #: A candidate nearer than this (m) to a cluster owned by another track is that person's.
     own_radius_m: float = 0.3
+    #: No person track starts on a cluster nearer than this (m) to the target: its other leg
+    #: (the simulated person's legs are up to about 0.7 m apart in mid-stride).
+    spawn_clear_m: float = 0.9
+    #: A person track nearer than this (m) to the measured target was on its legs: dropped.
+    absorb_m: float = 0.3
+
+    # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
+    #: Use it: when the target's first detection is a leg, only leg clusters measure the target,
+    #: start person tracks or are followed while walking (walls, chairs, table legs are not
+    #: legs); a target in a skirt or coat (no leg at init) keeps every person-sized cluster.
+    use_leg_classifier: bool = True
+    #: A cluster whose P(leg) is at least this is a leg.
+    p_leg_min: float = 0.5
+    #: Clusters: a return joins a cluster closer than this (m) to one of its points among the
+    #: next ``cluster_window_beams`` returns (the leg detector's clustering, which the
+    #: classifier was trained on).
+    cluster_join_m: float = 0.13
+    #: See ``cluster_join_m``.
+    cluster_window_beams: int = 3
+
+    # --- a target standing still or sitting (its legs merge, or stop looking like legs)
+    #: Under this speed (m/s) the target is still ...
+    still_speed_mps: float = 0.25
+    #: ... and any person-sized cluster this near (m) its prediction, no other person's, measures
+    #: it whatever its rho, so it is held rather than lost.
+    hold_radius_m: float = 0.5
 
     def __post_init__(self) -> None:
         _check(self.K >= 1 and self.K_cluster >= 0, "K must be >= 1 and K_cluster >= 0")
@@ -151,6 +181,11 @@ class FusionConfig:
         _check(self.reacquire_theta > 0 and -1 <= self.reacquire_corr <= 1, "bad reacquire")
         _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
         _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
+        _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0, "bad walking/lateral")
+        _check(self.spawn_clear_m >= 0 and self.absorb_m >= 0, "bad spawn_clear_m/absorb_m")
+        _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")
+        _check(self.cluster_join_m > 0 and self.cluster_window_beams >= 1, "bad clustering")
+        _check(self.still_speed_mps >= 0 and self.hold_radius_m >= 0, "bad still/hold values")
 
     @property
     def lambdas(self) -> tuple[float, ...]:

@@ -37,6 +37,7 @@ REASON_COLOURS: dict[Rejection, tuple[int, int, int]] = {
     Rejection.OTHER_TRACK: (80, 160, 255),
     Rejection.RHO: (240, 150, 40),
     Rejection.APPEARANCE: (230, 50, 200),
+    Rejection.NO_PERSON: (200, 200, 60),
 }
 TARGET_COLOUR = (255, 80, 60)
 OTHER_COLOUR = (90, 170, 255)

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fusion_frames import Crowd, crowd_frames, distance, in_laser
+from fusion_frames import Crowd, crowd_frames, distance, in_laser, legs
 from synth import SynthSpec, Walker, write_recording
 
 from replay.config import ReplayConfig
 from replay.fusion_config import FusionConfig
+from replay.lrf_image import px_to_laser
 from replay.rig import Rig, load_profile
 from replay.runner import run_replay
 from replay.trackers import Event, Probing, Rejection, State, TrackStep, create
@@ -71,11 +72,11 @@ def test_gate_refuses_a_teleport(rig: Rig) -> None:
     steps, probed = [], []
     for f in frames:
         steps.append(tracker.step(f))
-        if f.index == 20:  # rho over a 0.2 m grid around the teleported person
+        if f.index == 20:  # rho over a 0.1 m grid around the teleported person
             assert isinstance(tracker, Probing)
             new = in_laser(f, rig, crowd.target_xy(2.0))
-            grid = [(new[0] + dx, new[1] + dy) for dx in np.arange(-0.2, 0.21, 0.02)
-                    for dy in np.arange(-0.2, 0.21, 0.02)]
+            grid = [(new[0] + dx, new[1] + dy) for dx in np.arange(-0.1, 0.11, 0.02)
+                    for dy in np.arange(-0.1, 0.11, 0.02)]
             probed = [(xy, tracker.probe(f, xy)) for xy in grid]
     err = errors(steps, frames, rig)
     assert all(e is not None and e < 0.35 for e in err[:20])  # tracking before the jump
@@ -87,22 +88,28 @@ def test_gate_refuses_a_teleport(rig: Rig) -> None:
     new = in_laser(frames[20], rig, crowd.target_xy(2.0))
     d = np.asarray(new) - np.asarray(at.gate.center_xy_m)
     assert d @ np.linalg.inv(np.asarray(at.gate.cov)) @ d > at.gate.chi2
-    # ... although rho alone would accept points on it: the gate, not rho, refuses them
-    passing = [xy for xy, r in probed if r is not None and r.rho < FusionConfig().theta]
-    assert passing
-    for xy in passing:
-        d = np.asarray(xy) - np.asarray(at.gate.center_xy_m)
-        assert d @ np.linalg.inv(np.asarray(at.gate.cov)) @ d > at.gate.chi2
+    # ... although it is a leg detection, which a tracked target takes whatever its rho: no
+    # candidate is even laid on it (candidates go around the detections inside the gate)
+    assert probed
+    assert all(r is not None for _, r in probed)
+    cand = px_to_laser(np.asarray(at.candidates_px), FusionConfig().lrf)
+    assert min(distance(xy, new) for xy in cand) > 0.15
     assert Rejection.ACCEPTED not in at.candidates_why
-    # it is taken again only once the coasting gate has grown over it (and its patch matches P)
+    # it is taken again only once the coasting gate has grown over one of its legs
     back = next(i for i in range(21, len(steps)) if steps[i].target_xy_m is not None)
     gate = steps[back].gate
     assert gate is not None
     assert steps[back].state is State.TRACKING
     assert Event.REACQUIRED in steps[back].events
-    new = in_laser(frames[back], rig, crowd.target_xy(back * 0.1))
-    d = np.asarray(new) - np.asarray(gate.center_xy_m)
-    assert d @ np.linalg.inv(np.asarray(gate.cov)) @ d <= gate.chi2
+    t_s = back * 0.1
+    feet = [in_laser(frames[back], rig, tuple(p))
+            for p in legs(crowd.target, crowd.target_xy(t_s), t_s)]
+    s_inv = np.linalg.inv(np.asarray(gate.cov))
+    d2 = [(p - gate.center_xy_m) @ s_inv @ (p - gate.center_xy_m) for p in feet]
+    assert min(d2) <= gate.chi2
+    d2_before = [(p - at.gate.center_xy_m) @ np.linalg.inv(np.asarray(at.gate.cov))
+                 @ (p - at.gate.center_xy_m) for p in feet]
+    assert min(d2_before) > at.gate.chi2
 
 
 def test_coasting_through_a_1_5_s_occlusion_keeps_the_identity(rig: Rig) -> None:

@@ -105,6 +105,7 @@ class Rejection(enum.StrEnum):
     RHO = "rho"  # rho over theta
     APPEARANCE = "appearance"  # the camera vetoed it
     OTHER_TRACK = "other_track"  # it belongs to another person's track
+    NO_PERSON = "no_person"  # on no person-like cluster (or no leg, when legs are required)
 
 
 @dataclass(frozen=True)

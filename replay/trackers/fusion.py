@@ -67,8 +67,9 @@ from replay.trackers.camera import (
 from replay.trackers.clusters import nearest_object
 from replay.trackers.features import PatchFeatures, patch_features, rho_terms, sunflower_offsets
 from replay.trackers.kalman import CvState, chi2_2dof
-from replay.trackers.people import Track, assign, nearest, person_detections
-from replay.types import FloatArray, Frame, ImageArray, Pose2D
+from replay.trackers.leg_forest import LegForest
+from replay.trackers.people import Detections, Track, assign, leg_clusters, nearest, pair_clusters
+from replay.types import FloatArray, Frame, ImageArray, Pose2D, Scan
 
 IntArray = npt.NDArray[np.int64]
 TARGET_ID = 0
@@ -162,6 +163,13 @@ class FusionTracker:
         self._img: LrfImage | None = None
         self._hs: HsImage | None = None
         self._tau_hist: Hist | None = None
+        #: The leg classifier, and whether the target is followed by its legs (module doc).
+        self._forest: LegForest | None = None
+        if config.use_leg_classifier:
+            from replay.legs_model import load_model
+
+            self._forest = load_model("").forest
+        self._legs = False
 
     # ------------------------------------------------------------------ frames
 
@@ -214,6 +222,25 @@ class FusionTracker:
 
     # ------------------------------------------------------------------ step
 
+    def _detect(self, scan: Scan, prior: bool) -> Detections:
+        """Person detections of ``scan`` (laser frame); with ``prior`` the target's legs are
+        paired by its prediction first."""
+        cfg = self._cfg
+        cents, sizes, leg = leg_clusters(
+            scan, join_m=cfg.cluster_join_m, window_beams=cfg.cluster_window_beams,
+            min_points=cfg.init.cluster_min_returns, max_width_m=cfg.person_max_width_m,
+            forest=self._forest, p_leg_min=cfg.p_leg_min)
+        pr, heading = None, None
+        if prior:
+            g = self._gate()
+            pr = (np.asarray(g.center_xy_m), np.linalg.inv(np.asarray(g.cov)), g.chi2)
+            v = self._rotation().T @ self._target.velocity
+            speed = float(np.hypot(*v))
+            if speed >= cfg.walking_speed_mps:
+                heading = v / speed
+        return pair_clusters(cents, sizes, leg, cfg.leg_merge_m, pr, legs_only=self._legs,
+                             heading=heading, lateral_m=cfg.leg_lateral_m)
+
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg
         self._img = lrf_image(frame.scan, cfg.lrf)
@@ -221,21 +248,22 @@ class FusionTracker:
         self._hs = HsImage(bgr, cfg.hist_stride_px) if bgr is not None else None
         if frame.pose is not None or not self._odom:
             self._pose = frame.pose  # a frame without a pose keeps the last one (odom runs)
-        dets_l = person_detections(
-            frame.scan, gap_m=cfg.init.cluster_gap_m, min_returns=cfg.init.cluster_min_returns,
-            max_width_m=cfg.person_max_width_m, merge_m=cfg.leg_merge_m)
-        dets = self._world(dets_l)
         if self._state == State.INIT:
-            return self._initialise(frame, bgr, dets, dets_l)
+            return self._initialise(frame, bgr, self._detect(frame.scan, prior=False))
         dt = (frame.stamp_ns - self._stamp_ns) / 1e9
         self._stamp_ns = frame.stamp_ns
         c_tau = self._update_camera(bgr)
         self._predict(dt)
-
-        # Association of every cluster with every track, the target included (index 0).
+        found = self._detect(frame.scan, prior=True)
+        dets_l = found.xy
+        dets = self._world(dets_l)
+        # Only eligible detections (legs, for a target with legs) are people to associate.
+        eligible = found.leg if self._legs else np.ones(len(found), dtype=bool)
+        idx = np.flatnonzero(eligible)
         states = [self._target] + [t.state for t in self._others]
         gates = [self._gate_chi2] + [self._track_chi2] * len(self._others)
-        pairs = assign(states, dets, cfg.meas_std_m, gates)
+        pairs = {ti: int(idx[dj]) for ti, dj in
+                 assign(states, dets[idx], cfg.meas_std_m, gates).items()}
         owner = np.full(len(dets), -1, dtype=np.int64)
         for ti, dj in pairs.items():
             owner[dj] = ti
@@ -252,10 +280,13 @@ class FusionTracker:
         scored = self._score(cand, self._img, self._hs, self._tau_hist)
         cand_w = self._world(px_to_laser(cand, cfg.lrf))
         was = self._state
-        why = self._reasons(scored, cand_w, dets, owner, bgr, reacquire=was != State.TRACKING)
+        near = nearest(cand_w, dets, cfg.own_radius_m)
+        why, mine = self._reasons(scored, cand_w, dets, near, eligible, owner, pairs.get(0, -1),
+                                  was)
         rho = scored.rho
         ok = np.flatnonzero(why == 0)
-        best = int(ok[np.argmin(rho[ok])]) if len(ok) else int(np.argmin(rho))
+        pick = ok[mine[ok]] if mine[ok].any() else ok  # the target's own detection first
+        best = int(pick[np.argmin(rho[pick])]) if len(ok) else int(np.argmin(rho))
         common: dict[str, Any] = dict(
             min_rho=float(rho[best]), candidates_px=cand, candidates_rho=rho,
             candidates_why=tuple(REASONS[int(w)] for w in why),
@@ -266,7 +297,7 @@ class FusionTracker:
         )
         gate = self._gate()
         if len(ok) == 0:
-            self._update_others(frame.stamp_ns, dets, owner, pairs, ())
+            self._update_others(frame.stamp_ns, dets, eligible, owner, pairs, ())
             unseen_s = (frame.stamp_ns - self._last_seen_ns) / 1e9
             state = State.LOST if unseen_s > cfg.max_coast_s else State.OCCLUDED
             events: tuple[Event, ...] = ()
@@ -277,15 +308,13 @@ class FusionTracker:
             return TrackStep(frame.index, frame.stamp_ns, state, events=events,
                              tracks=self._tracks(), gate=gate, **common)
 
-        # Accepted: the measurement is the cluster under the chosen point when there is one.
-        near = nearest(cand_w[best], dets, cfg.own_radius_m)[0]
-        meas = dets[near] if near >= 0 else cand_w[best]
-        self._target = self._target.update(meas, cfg.meas_std_m)
+        # Accepted: the measurement is the detection under the chosen point.
+        j = int(near[best])
+        self._target = self._target.update(dets[j], cfg.meas_std_m)
         self._last_seen_ns = frame.stamp_ns
         used = {pairs[0]} if 0 in pairs else set()
-        if near >= 0:
-            used.add(int(near))
-        self._update_others(frame.stamp_ns, dets, owner, pairs, used)
+        used.add(j)
+        self._update_others(frame.stamp_ns, dets, eligible, owner, pairs, used)
         events_l = [Event.REACQUIRED] if was != State.TRACKING else []
         reinit = False
         c_p = scored.boxes.box(best)
@@ -302,28 +331,51 @@ class FusionTracker:
             reinit=reinit, events=tuple(events_l), tracks=self._tracks(), gate=gate, **common,
         )
 
-    def _reasons(self, scored: Scored, cand_w: FloatArray, dets: FloatArray,
-                 owner: IntArray, bgr: ImageArray | None, *, reacquire: bool) -> IntArray:
-        """Per candidate, the index in REASONS of the first test it fails (0: accepted)."""
+    def _reasons(self, scored: Scored, cand_w: FloatArray, dets: FloatArray, near: IntArray,
+                 eligible: npt.NDArray[np.bool_], owner: IntArray, assigned: int,
+                 was: State) -> tuple[IntArray, npt.NDArray[np.bool_]]:
+        """Per candidate, the index in REASONS of the first test it fails (0: accepted), and
+        whether it lies on the target's own detection (the one associated with it).
+
+        A candidate must lie on a detection (``near``). While tracking, rho is not asked of a
+        candidate on the target's associated leg detection (the gate, the association and the
+        leg classifier have spoken), nor, while the target stands still, of one on any
+        unowned detection within ``hold_radius_m`` of the prediction; while occluded the laser
+        is not asked either, but the camera must match. Lost, both are asked.
+        """
         cfg = self._cfg
         why = np.zeros(len(cand_w), dtype=np.int64)
         laser, rho = scored.laser_rho, scored.rho
-        near = nearest(cand_w, dets, cfg.own_radius_m)
         owners = np.append(owner, -1)  # near = -1 (no cluster) reads the appended -1
         other = owners[near] > 0
+        ok_det = np.append(eligible, False)[near]
+        mine = (near >= 0) & (near == assigned)
+        still = float(np.hypot(*self._target.velocity)) < cfg.still_speed_mps
+        if still and was != State.LOST and len(dets):
+            held = np.hypot(*(dets - self._target.position).T) <= cfg.hold_radius_m
+            hold = np.append(held, False)[near] & ~other
+            ok_det |= hold
+        else:
+            hold = np.zeros(len(cand_w), dtype=bool)
+        no_person = ~ok_det
         outside = self._target.mahalanobis2(cand_w, cfg.meas_std_m) > self._gate_chi2
-        appearance = rho >= cfg.theta
-        laser_bad = laser >= cfg.theta
-        if reacquire:
-            laser_bad |= laser >= cfg.reacquire_theta
-            look = ~(outside | other | laser_bad) & scored.boxes.valid
+        if len(dets):  # the detection that would measure the target must be inside too
+            far = self._target.mahalanobis2(dets, cfg.meas_std_m) > self._gate_chi2
+            outside |= np.append(far, False)[near]
+        waive = ((mine & self._legs) | hold) & (was != State.LOST)
+        appearance = (rho >= cfg.theta) & ~(waive & (was == State.TRACKING))
+        laser_bad = (laser >= cfg.theta) & ~waive
+        if was != State.TRACKING:
+            laser_bad |= (laser >= cfg.reacquire_theta) & ~waive
+            look = ~(outside | other | laser_bad | no_person) & scored.boxes.valid
             if self._hs is not None and self._s_hist is not None and look.any():
                 rows = self._hs.hists(scored.boxes.xywh[look])
                 appearance[np.flatnonzero(look)] |= corr_rows(rows, self._s_hist) < \
                     cfg.reacquire_corr
-        for code, mask in ((4, appearance), (3, laser_bad), (2, other), (1, outside)):
+        for code, mask in ((4, appearance), (3, laser_bad), (5, no_person), (2, other),
+                           (1, outside)):
             why[mask] = code  # the last written, i.e. the first test in REASONS order, wins
-        return why
+        return why, mine | hold
 
     # ------------------------------------------------------------------ tracks
 
@@ -340,21 +392,29 @@ class FusionTracker:
             for t in self._others
         ]
 
-    def _update_others(self, stamp_ns: int, dets: FloatArray, owner: IntArray,
-                       pairs: dict[int, int], used: Any) -> None:
-        """Update matched tracks, start tracks on free clusters, drop the long unseen."""
+    def _update_others(self, stamp_ns: int, dets: FloatArray, eligible: npt.NDArray[np.bool_],
+                       owner: IntArray, pairs: dict[int, int], used: Any) -> None:
+        """Update matched tracks, start tracks on free eligible clusters, drop the long unseen.
+
+        No track starts nearer the target than ``spawn_clear_m`` (its other leg), and a track
+        that comes nearer than ``absorb_m`` to a measured target was on its legs: it is dropped.
+        """
         cfg = self._cfg
+        here = self._target.position
         out = []
         for i, t in enumerate(self._others, start=1):
             j = pairs.get(i)
             if j is not None and j not in used:
-                out.append(Track(t.track_id, t.state.update(dets[j], cfg.meas_std_m), stamp_ns,
-                                 t.hits + 1))
-            elif (stamp_ns - t.last_seen_ns) / 1e9 <= cfg.track_max_coast_s:
-                out.append(t)
-        mine = nearest(dets, self._target.position.reshape(1, 2), cfg.leg_merge_m) >= 0
+                t = Track(t.track_id, t.state.update(dets[j], cfg.meas_std_m), stamp_ns,
+                          t.hits + 1)
+            elif (stamp_ns - t.last_seen_ns) / 1e9 > cfg.track_max_coast_s:
+                continue
+            if used and float(np.hypot(*(t.state.position - here))) < cfg.absorb_m:
+                continue
+            out.append(t)
+        mine = nearest(dets, here.reshape(1, 2), cfg.spawn_clear_m) >= 0
         for j in range(len(dets)):
-            if owner[j] < 0 and j not in used and not mine[j]:  # the target's other leg
+            if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
                 out.append(Track(self._next_id, CvState.start(dets[j], cfg.meas_std_m,
                                                               cfg.init_vel_std_mps), stamp_ns))
                 self._next_id += 1
@@ -416,19 +476,32 @@ class FusionTracker:
 
     # ------------------------------------------------------------------ init
 
-    def _initialise(self, frame: Frame, bgr: ImageArray | None, dets: FloatArray,
-                    dets_l: FloatArray) -> TrackStep:
-        """alg1's initialisation on the nearest object, moved to the person (both legs) it
-        belongs to when one is near; every other person-like cluster starts a track."""
+    def _initialise(self, frame: Frame, bgr: ImageArray | None, found: Detections) -> TrackStep:
+        """Start on the nearest person detection in alg1's initial sector and range (a leg
+        detection first), else on alg1's nearest object; every other eligible detection starts
+        a track. The target is followed by its legs when its detection is a leg."""
         cfg = self._cfg
         self._stamp_ns = frame.stamp_ns
-        centroid = nearest_object(frame.scan, cfg.init)
-        if centroid is None:
-            return TrackStep(frame.index, frame.stamp_ns, State.INIT,
-                             camera_used=self._hs is not None)
-        person = nearest(centroid, dets_l, cfg.leg_merge_m)[0]
+        dets_l = found.xy
+        rng = np.hypot(dets_l[:, 0], dets_l[:, 1]) if len(found) else np.zeros(0)
+        bearing = np.abs(np.arctan2(dets_l[:, 1], dets_l[:, 0])) if len(found) else np.zeros(0)
+        sector = (bearing <= math.radians(cfg.init.init_sector_deg)) & \
+            (rng <= cfg.init.init_max_range_m)
+        person = -1
+        for want in (sector & found.leg, sector):
+            if want.any():
+                person = int(np.flatnonzero(want)[np.argmin(rng[want])])
+                break
         if person >= 0:
             centroid = dets_l[person]
+        else:
+            found_c = nearest_object(frame.scan, cfg.init)
+            if found_c is None:
+                return TrackStep(frame.index, frame.stamp_ns, State.INIT,
+                                 camera_used=self._hs is not None)
+            centroid = found_c
+        self._legs = person >= 0 and bool(found.leg[person])
+        dets = self._world(dets_l)
         assert self._img is not None
         self._odom = frame.pose is not None
         goal_a = round_px(laser_to_px(centroid, cfg.lrf))[0]
@@ -446,6 +519,8 @@ class FusionTracker:
             sample = crop(bgr, s_box).copy()
             self._s_hist = self._hs.hist(s_box)
         free = nearest(dets, here.reshape(1, 2), cfg.leg_merge_m) < 0
+        if self._legs:
+            free &= found.leg
         self._others = []
         self._next_id = TARGET_ID + 1
         for xy in dets[free]:
@@ -469,6 +544,7 @@ class FusionTracker:
         return Features(n1, n2, n3, n4, n5)
 
 
-#: Reason codes of ``FusionTracker._reasons``, in the order the tests are applied.
+#: Reason codes of ``FusionTracker._reasons``; the tests are applied in the order GATE,
+#: OTHER_TRACK, NO_PERSON, RHO, APPEARANCE.
 REASONS = (Rejection.ACCEPTED, Rejection.GATE, Rejection.OTHER_TRACK, Rejection.RHO,
-           Rejection.APPEARANCE)
+           Rejection.APPEARANCE, Rejection.NO_PERSON)

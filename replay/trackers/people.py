@@ -13,52 +13,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
-from replay.trackers.clusters import cluster_scan
 from replay.trackers.kalman import CvState
+from replay.trackers.leg_features import cluster_legs, scan_features
+from replay.trackers.leg_forest import LegForest
 from replay.types import FloatArray, Scan
 
 #: Cost of a forbidden pair in the assignment (outside the gate); never chosen over a real one.
 FORBIDDEN = 1e9
-
-
-def person_detections(scan: Scan, *, gap_m: float, min_returns: int, max_width_m: float,
-                      merge_m: float) -> FloatArray:
-    """(M, 2) laser-frame centres of person-like clusters.
-
-    A cluster (``cluster_scan``) with at least ``min_returns`` returns whose points span at most
-    ``max_width_m`` is a leg or a body. Clusters whose centroids are nearer than ``merge_m`` are
-    paired, nearest pairs first and each cluster at most once (two legs), into one person at the
-    mean of their points; so two people side by side are never chained into one.
-    """
-    c = cluster_scan(scan, gap_m)
-    if len(c.sizes) == 0:
-        return np.zeros((0, 2))
-    pts = scan.points_xy[c.beams]
-    lo = np.full((len(c.sizes), 2), np.inf)
-    hi = np.full((len(c.sizes), 2), -np.inf)
-    np.minimum.at(lo, c.labels, pts)
-    np.maximum.at(hi, c.labels, pts)
-    span = np.hypot(*(hi - lo).T)
-    keep = np.flatnonzero((c.sizes >= min_returns) & (span <= max_width_m))
-    if len(keep) == 0:
-        return np.zeros((0, 2))
-    cents = c.centroids_xy_m[keep]
-    sizes = c.sizes[keep].astype(np.float64)
-    d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1))
-    mate = np.full(len(keep), -1)
-    ii, jj = np.nonzero(np.triu(d < merge_m, 1))
-    for k in np.argsort(d[ii, jj], kind="stable"):  # nearest pairs first, each leg once
-        i, j = ii[k], jj[k]
-        if mate[i] < 0 and mate[j] < 0:
-            mate[i], mate[j] = j, i
-    out = []
-    for i in range(len(keep)):
-        if mate[i] < 0:
-            out.append(cents[i])
-        elif i < mate[i]:
-            m = [i, mate[i]]
-            out.append((cents[m] * sizes[m, None]).sum(axis=0) / sizes[m].sum())
-    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,3 +59,116 @@ def nearest(points: npt.ArrayLike, dets: FloatArray, radius_m: float) -> npt.NDA
     d = np.hypot(*(p[:, None, :] - dets[None, :, :]).transpose(2, 0, 1))
     idx = np.argmin(d, axis=1)
     return np.where(d[np.arange(len(p)), idx] <= radius_m, idx, -1).astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """The person-like detections of one scan (laser frame).
+
+    Attributes:
+        xy: (M, 2) centres of the detections (one leg, or a pair of legs at the mean of their
+            points).
+        leg: (M,) whether a detection holds a cluster the leg classifier calls a leg.
+        target: the index of the detection formed around the target's prediction, or -1.
+    """
+
+    xy: FloatArray
+    leg: npt.NDArray[np.bool_]
+    target: int = -1
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+def _pair_mean(cents: FloatArray, sizes: FloatArray, members: list[int]) -> FloatArray:
+    return np.asarray((cents[members] * sizes[members, None]).sum(axis=0) / sizes[members].sum(),
+                      dtype=np.float64)
+
+
+def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool_],
+                  merge_m: float, prior: tuple[FloatArray, FloatArray, float] | None = None,
+                  legs_only: bool = False, heading: FloatArray | None = None,
+                  lateral_m: float = math.inf) -> Detections:
+    """Clusters (centroids ``cents``, point counts ``sizes``, leg flags ``leg``) paired into
+    people.
+
+    With a ``prior`` ``(xy, S^-1, gate chi2)`` (the target's prediction and its innovation
+    covariance), the target's legs are paired first, by the prediction: of every single cluster
+    and every pair nearer than ``merge_m``, the one whose mean has the smallest Mahalanobis
+    distance to the prediction (inside the gate) is the target's detection; with ``legs_only``
+    only leg clusters qualify there, and with a ``heading`` (a unit vector, the target's
+    direction of walking) a pair whose legs are more than ``lateral_m`` apart across it is not
+    one person (legs part along the way one walks). The other clusters are paired nearest
+    pairs first, each cluster at most once, and a pair is a leg detection when either cluster
+    is a leg.
+    """
+    n = len(cents)
+    used = np.zeros(n, dtype=bool)
+    out: list[FloatArray] = []
+    out_leg: list[bool] = []
+    target = -1
+    d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1)) if n else \
+        np.zeros((0, 0))
+    if prior is not None and n:
+        xy, s_inv, gate = prior
+        ok = leg if legs_only else np.ones(n, dtype=bool)
+        options = [[i] for i in range(n) if ok[i]]
+        ii, jj = np.nonzero(np.triu(d < merge_m, 1))
+        if heading is not None:
+            sep = cents[ii] - cents[jj]
+            across = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0])
+            ii, jj = ii[across <= lateral_m], jj[across <= lateral_m]
+        options += [[int(i), int(j)] for i, j in zip(ii, jj, strict=True) if ok[i] and ok[j]]
+        best, best_d2 = None, gate
+        for m in options:
+            r = _pair_mean(cents, sizes, m) - xy
+            d2 = float(r @ s_inv @ r)
+            if d2 <= best_d2:
+                best, best_d2 = m, d2
+        if best is not None:
+            used[best] = True
+            target = 0
+            out.append(_pair_mean(cents, sizes, best))
+            out_leg.append(bool(leg[best].any()))
+    mate = np.full(n, -1)
+    ii, jj = np.nonzero(np.triu(d < merge_m, 1))
+    for k in np.argsort(d[ii, jj], kind="stable"):  # nearest pairs first, each leg once
+        i, j = ii[k], jj[k]
+        if not (used[i] or used[j]) and mate[i] < 0 and mate[j] < 0:
+            mate[i], mate[j] = j, i
+    for i in range(n):
+        if used[i]:
+            continue
+        if mate[i] < 0:
+            out.append(cents[i])
+            out_leg.append(bool(leg[i]))
+        elif i < mate[i]:
+            out.append(_pair_mean(cents, sizes, [i, int(mate[i])]))
+            out_leg.append(bool(leg[i] or leg[mate[i]]))
+    return Detections(np.asarray(out, dtype=np.float64).reshape(-1, 2),
+                      np.asarray(out_leg, dtype=bool), target)
+
+
+def leg_clusters(scan: Scan, *, join_m: float, window_beams: int, min_points: int,
+                 max_width_m: float, forest: LegForest | None,
+                 p_leg_min: float) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """(centroids (M, 2), point counts (M,), leg flags (M,)) of the person-sized clusters.
+
+    The clusters are the leg detector's (``cluster_legs``, so its classifier sees the clusters
+    it was trained on); a cluster whose points span at most ``max_width_m`` is kept, and it is a
+    leg when the ``forest``'s P(leg) is at least ``p_leg_min`` (never without a forest).
+    """
+    c = cluster_legs(scan, join_m=join_m, window_beams=window_beams, min_points=min_points,
+                     max_range_m=math.inf)
+    if len(c) == 0:
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
+    span = np.array([float(np.hypot(*(p.max(axis=0) - p.min(axis=0)))) for p in c.points_xy_m])
+    keep = np.flatnonzero(span <= max_width_m)
+    sizes = np.array([len(b) for b in c.beams], dtype=np.float64)[keep]
+    cents = c.centroids_xy_m[keep]
+    if forest is None or len(keep) == 0:
+        return cents, sizes, np.zeros(len(keep), dtype=bool)
+    sub = type(c)(tuple(c.beams[k] for k in keep), tuple(c.points_xy_m[k] for k in keep), cents,
+                  c.labels)
+    p_leg = forest.predict(scan_features(scan, sub))
+    return cents, sizes, p_leg >= p_leg_min
