@@ -119,11 +119,11 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
             across = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0])
             ii, jj = ii[across <= lateral_m], jj[across <= lateral_m]
         options += [[int(i), int(j)] for i, j in zip(ii, jj, strict=True) if ok[i] and ok[j]]
-        best, best_d2 = None, gate
+        best, best_d2 = None, math.inf
         for m in options:
             r = _pair_mean(cents, sizes, m) - xy
             d2 = float(r @ s_inv @ r)
-            if d2 <= best_d2:
+            if d2 <= gate and (best is None or d2 < best_d2):  # ties: the first option
                 best, best_d2 = m, d2
         if best is not None:
             used[best] = True

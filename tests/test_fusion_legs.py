@@ -1,0 +1,150 @@
+"""fusion with the leg classifier: pairing legs by the target's prediction, rho waived on the
+target's own leg detection, a still target held, detections as the only measurements, and the
+start on a person rather than the nearest object (issue 10), on synthetic frames."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from fusion_frames import Crowd, crowd_frames, distance, in_laser, legs
+from synth import Walker
+
+from replay.config import ReplayConfig, apply_overrides
+from replay.fusion_config import FusionConfig
+from replay.lrf_image import px_to_laser
+from replay.rig import Rig, load_profile
+from replay.trackers import Rejection, State, TrackStep, create
+from replay.trackers.people import pair_clusters
+from replay.types import Frame
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    return load_profile("tiago-webcam")
+
+
+def run(frames: list[Frame], rig: Rig, *overrides: str) -> list[TrackStep]:
+    t = create("fusion")
+    t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
+    return [t.step(f) for f in frames]
+
+
+# The target's legs 0.55 m apart along x near (2.0, 0.0); a look-alike's leg at (2.3, 0.4).
+T1, T2, L = (1.75, 0.0), (2.3, 0.0), (2.3, 0.4)
+CENTS = np.array([T1, T2, L])
+ONES = np.ones(3)
+PRIOR = (np.array([2.0, 0.0]), np.linalg.inv(0.04 * np.eye(2)), 9.21)
+
+
+def test_without_a_prior_the_nearest_clusters_pair() -> None:
+    # |T2 - L| = 0.4 < |T1 - T2| = 0.55: nearest first pairs T2 with the look-alike's leg
+    d = pair_clusters(CENTS, ONES, np.ones(3, dtype=bool), 0.8)
+    assert d.target == -1
+    np.testing.assert_allclose(d.xy, [list(T1), [2.3, 0.2]], atol=1e-9)
+
+
+def test_the_target_pairs_its_legs_by_its_prediction() -> None:
+    # d^2 to (2, 0) with S = 0.04 I: T1 alone 0.0625 / 0.04 = 1.5625, T2 alone 2.25,
+    # L alone (0.09 + 0.16) / 0.04 = 6.25, T1 + T2 at (2.025, 0) 0.015625,
+    # T2 + L at (2.3, 0.2) 3.25
+    d = pair_clusters(CENTS, ONES, np.ones(3, dtype=bool), 0.8, PRIOR)
+    assert d.target == 0
+    np.testing.assert_allclose(d.xy, [[2.025, 0.0], list(L)], atol=1e-9)
+    assert d.leg.tolist() == [True, True]
+    # point counts weight the mean: 3 returns on T1, 1 on T2 -> (3 * 1.75 + 2.3) / 4 = 1.8875,
+    # d^2 = 0.01265625 / 0.04 = 0.316, still the best
+    d = pair_clusters(CENTS, np.array([3.0, 1.0, 1.0]), np.ones(3, dtype=bool), 0.8, PRIOR)
+    np.testing.assert_allclose(d.xy[0], [1.8875, 0.0], atol=1e-9)
+
+
+def test_only_legs_measure_a_target_followed_by_its_legs() -> None:
+    # T1 and T2 are not legs: the look-alike's leg (d^2 6.25 <= 9.21) is the only option
+    leg = np.array([False, False, True])
+    d = pair_clusters(CENTS, ONES, leg, 0.8, PRIOR, legs_only=True)
+    assert d.target == 0
+    np.testing.assert_allclose(d.xy[0], list(L), atol=1e-9)
+    # ... and outside a tighter gate (chi2 6) nothing is the target's
+    d = pair_clusters(CENTS, ONES, leg, 0.8, (PRIOR[0], PRIOR[1], 6.0), legs_only=True)
+    assert d.target == -1
+
+
+def test_legs_apart_across_the_heading_are_not_one_person() -> None:
+    # walking along +y, T1 and T2 are 0.55 m apart across the heading (> 0.35): not a pair;
+    # T2 + L are 0.0 m across (both x = 2.3): a pair at (2.3, 0.2), d^2 3.25 > T1's 1.5625
+    d = pair_clusters(CENTS, ONES, np.ones(3, dtype=bool), 0.8, PRIOR,
+                      heading=np.array([0.0, 1.0]), lateral_m=0.35)
+    np.testing.assert_allclose(d.xy[0], list(T1), atol=1e-9)
+    np.testing.assert_allclose(d.xy[1:], [[2.3, 0.2]], atol=1e-9)
+
+
+def test_rho_is_not_asked_of_the_target_s_own_leg_detection(rig: Rig) -> None:
+    # theta = 0.5: no laser patch ever passes; the gate and the leg classifier keep it
+    frames = crowd_frames(Crowd(n_frames=20), rig)
+    steps = run(frames, rig, "fusion.theta=0.5", "fusion.reacquire_theta=0.5")
+    assert all(s.state is State.TRACKING for s in steps)
+    for s, f in zip(steps, frames, strict=True):
+        assert f.truth is not None
+        assert s.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.3
+    # without the classifier (and without the hold of a still target, as it starts at rest)
+    # rho decides: the walking target is not taken again
+    steps = run(frames, rig, "fusion.theta=0.5", "fusion.reacquire_theta=0.5",
+                "fusion.use_leg_classifier=false", "fusion.hold_radius_m=0")
+    assert steps[0].state is State.TRACKING  # the start needs no rho
+    assert all(s.state in (State.OCCLUDED, State.LOST) for s in steps[1:])
+
+
+def test_a_still_target_is_held_whatever_its_rho(rig: Rig) -> None:
+    still = Crowd(target=Walker((1.3, 0.0), (0.0, 0.0)), n_frames=30)
+    frames = crowd_frames(still, rig)
+    steps = run(frames, rig, "fusion.theta=0.5", "fusion.reacquire_theta=0.5",
+                "fusion.use_leg_classifier=false")
+    assert all(s.state is State.TRACKING for s in steps)
+    for s, f in zip(steps, frames, strict=True):
+        assert f.truth is not None
+        assert s.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.2
+    # held only within hold_radius_m: with 0 nothing is near enough
+    steps = run(frames, rig, "fusion.theta=0.5", "fusion.reacquire_theta=0.5",
+                "fusion.use_leg_classifier=false", "fusion.hold_radius_m=0")
+    assert all(s.state is not State.TRACKING for s in steps[1:])
+
+
+def test_candidates_on_no_person_never_measure_the_target(rig: Rig) -> None:
+    frames = crowd_frames(Crowd(n_frames=6), rig)
+    steps = run(frames, rig)
+    s = steps[-1]
+    assert s.state is State.TRACKING
+    assert s.target_xy_m is not None
+    cfg = FusionConfig()
+    cand = px_to_laser(np.asarray(s.candidates_px), cfg.lrf)
+    f = frames[-1]
+    assert f.truth is not None
+    t_s = f.index * 0.1
+    # a detection is a leg or the pair's mean, so farther than own_radius_m from all three
+    # points a candidate is on no detection
+    spots = [in_laser(f, rig, tuple(p)) for p in legs(Crowd().target, f.truth.target_xy_m, t_s)]
+    spots.append(in_laser(f, rig, f.truth.target_xy_m))
+    far = [w for xy, w in zip(cand, s.candidates_why, strict=True)
+           if min(distance(xy, p) for p in spots) > cfg.own_radius_m + 0.02]
+    assert len(far) > 10
+    assert set(far) == {Rejection.NO_PERSON}
+
+
+def test_it_starts_on_the_person_not_on_a_nearer_object(rig: Rig) -> None:
+    # A 0.7 m wide object 0.9 m away at bearings 20..65 deg, nearer than the person (1.0 m
+    # ahead of the laser): alg1's rule would start on it; it is no person-sized cluster.
+    frames = crowd_frames(Crowd(n_frames=4), rig)
+    out = []
+    for f in frames:
+        r = f.scan.ranges_m.copy()
+        a = f.scan.angles
+        r[(a >= np.radians(20)) & (a <= np.radians(65))] = 0.9
+        out.append(dataclasses.replace(f, scan=dataclasses.replace(f.scan, ranges_m=r)))
+    steps = run(out, rig)
+    assert steps[0].target_xy_m is not None
+    assert out[0].truth is not None
+    assert distance(steps[0].target_xy_m, in_laser(out[0], rig, out[0].truth.target_xy_m)) < 0.2
+    assert all(s.state is State.TRACKING for s in steps)
