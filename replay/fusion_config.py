@@ -93,6 +93,11 @@ class FusionConfig:
     s_refresh_rate: float = 0.1
     #: Isolated: no other person track nearer the target than this (m).
     isolation_m: float = 1.0
+    #: A candidate whose rho is otherwise not asked (on the target's own leg detection; on a
+    #: held still target's while another track is near) is refused when its camera terms
+    #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 32.12, when n7 = 1 (its C_p
+    #: does not look like S, e.g. another person crossing there).
+    camera_veto: float = 32.12
 
     # --- the target's motion model (constant velocity, odom frame)
     #: Chi-square probability of the 2-dof motion gate (0.9767: chi2 = 7.52); nothing outside
@@ -132,11 +137,17 @@ class FusionConfig:
     track_max_coast_s: float = 1.0
     #: A candidate nearer than this (m) to a cluster owned by another track is that person's.
     own_radius_m: float = 0.3
-    #: No person track starts on a cluster nearer than this (m) to the target: its other leg
-    #: (the simulated person's legs are up to about 0.7 m apart in mid-stride).
+    #: No person track starts on a cluster where the target's other leg may be: while it walks,
+    #: within this (m) along its heading and ``leg_lateral_m`` across it (the simulated
+    #: person's legs are up to about 0.7 m apart in mid-stride) ...
     spawn_clear_m: float = 0.9
-    #: A person track nearer than this (m) to the measured target was on its legs: dropped.
+    #: ... and while it is slower than ``walking_speed_mps``, within this (m) of it (its
+    #: estimate may lag its legs when it slows down).
+    spawn_still_m: float = 0.7
+    #: A person track nearer than this (m) to the measured target ...
     absorb_m: float = 0.3
+    #: ... and moving with it (relative speed under this, m/s) was on its legs: dropped.
+    absorb_rel_mps: float = 0.6
 
     # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
     #: Use it: when the target's first detection is a leg, only leg clusters measure the target,
@@ -173,6 +184,7 @@ class FusionConfig:
         _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
+        _check(self.camera_veto >= 0, "camera_veto must be >= 0")
         _check(0 < self.gate_p < 1 and 0 < self.track_gate_p < 1, "gate_p must be in (0, 1)")
         _check(self.accel_std_mps2 > 0 and self.meas_std_m > 0, "noise must be > 0")
         _check(self.init_vel_std_mps >= 0 and self.max_pos_std_m > 0, "bad uncertainty")
@@ -182,7 +194,8 @@ class FusionConfig:
         _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
         _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
         _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0, "bad walking/lateral")
-        _check(self.spawn_clear_m >= 0 and self.absorb_m >= 0, "bad spawn_clear_m/absorb_m")
+        _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,
+                   self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
         _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")
         _check(self.cluster_join_m > 0 and self.cluster_window_beams >= 1, "bad clustering")
         _check(self.still_speed_mps >= 0 and self.hold_radius_m >= 0, "bad still/hold values")

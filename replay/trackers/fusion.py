@@ -8,9 +8,18 @@ histograms and the camera TrackerMIL:
 - **Motion model.** A constant-velocity Kalman filter on the target (``replay.trackers.kalman``).
   A candidate whose Mahalanobis distance to the prediction exceeds the 2-dof chi-square gate
   (``gate_p``) is never accepted, whatever its rho. The gate grows while the target is unseen.
+- **Legs.** The scan is clustered as the ``legs`` tracker does, and its random forest gives
+  each person-sized cluster P(leg). A target whose first detection is a leg is followed by its
+  legs: only leg detections measure it, are associated or start tracks (walls, chairs, table
+  legs and pillars are not legs). Its legs are paired by its prediction (the single cluster or
+  pair whose mean best fits the gate), not by distance alone, so a look-alike's leg is not
+  averaged in. While tracked, rho is not asked of its own associated leg detection; a target
+  standing still is held by any unowned detection near its prediction. Only detections
+  measure the target, never a bare point on a wall.
 - **The other people.** Every person-like cluster is tracked by its own filter, with gated
   Hungarian association (``replay.trackers.people``). A candidate on a cluster that another
-  track owns is that person's, not a better target.
+  track owns is that person's, not a better target. No track starts on the target's other
+  leg, and one that comes onto the target is dropped.
 - **Occlusion.** With no acceptable candidate the filter coasts (state ``occluded``: no output,
   no jump) for up to ``max_coast_s``, then the target is ``lost``. Re-acquisition happens only
   inside the grown gate, with the laser features close to P and, in view, the camera histogram
@@ -351,7 +360,7 @@ class FusionTracker:
         ok_det = np.append(eligible, False)[near]
         mine = (near >= 0) & (near == assigned)
         still = float(np.hypot(*self._target.velocity)) < cfg.still_speed_mps
-        if still and was != State.LOST and len(dets):
+        if still and was == State.TRACKING and len(dets):
             held = np.hypot(*(dets - self._target.position).T) <= cfg.hold_radius_m
             hold = np.append(held, False)[near] & ~other
             ok_det |= hold
@@ -364,6 +373,11 @@ class FusionTracker:
             outside |= np.append(far, False)[near]
         waive = ((mine & self._legs) | hold) & (was != State.LOST)
         appearance = (rho >= cfg.theta) & ~(waive & (was == State.TRACKING))
+        # The camera may still veto a waived candidate: always on the target's own leg
+        # detection, and for a held still target while someone is near.
+        veto = (scored.terms[:, 6] + scored.terms[:, 7]) >= cfg.camera_veto
+        crowded = not self._isolated()
+        appearance |= veto & (((mine & self._legs) | (hold & crowded)) & waive)
         laser_bad = (laser >= cfg.theta) & ~waive
         if was != State.TRACKING:
             laser_bad |= (laser >= cfg.reacquire_theta) & ~waive
@@ -396,11 +410,13 @@ class FusionTracker:
                        owner: IntArray, pairs: dict[int, int], used: Any) -> None:
         """Update matched tracks, start tracks on free eligible clusters, drop the long unseen.
 
-        No track starts nearer the target than ``spawn_clear_m`` (its other leg), and a track
-        that comes nearer than ``absorb_m`` to a measured target was on its legs: it is dropped.
+        No track starts on the target's other leg (``_near_target``), and a track that comes
+        nearer than ``absorb_m`` to a measured target, moving with it (relative speed under
+        ``absorb_rel_mps``), was on its legs: it is dropped.
         """
         cfg = self._cfg
         here = self._target.position
+        v_here = self._target.velocity
         out = []
         for i, t in enumerate(self._others, start=1):
             j = pairs.get(i)
@@ -409,10 +425,11 @@ class FusionTracker:
                           t.hits + 1)
             elif (stamp_ns - t.last_seen_ns) / 1e9 > cfg.track_max_coast_s:
                 continue
-            if used and float(np.hypot(*(t.state.position - here))) < cfg.absorb_m:
+            if used and float(np.hypot(*(t.state.position - here))) < cfg.absorb_m and \
+                    float(np.hypot(*(t.state.velocity - v_here))) < cfg.absorb_rel_mps:
                 continue
             out.append(t)
-        mine = nearest(dets, here.reshape(1, 2), cfg.spawn_clear_m) >= 0
+        mine = self._near_target(dets)
         for j in range(len(dets)):
             if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
                 out.append(Track(self._next_id, CvState.start(dets[j], cfg.meas_std_m,
@@ -420,10 +437,28 @@ class FusionTracker:
                 self._next_id += 1
         self._others = out
 
+    def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
+        """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along
+        its heading and ``leg_lateral_m`` across it (legs part along the way one walks), else
+        within ``spawn_still_m``."""
+        cfg = self._cfg
+        rel = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self._target.position
+        v = self._target.velocity
+        speed = float(np.hypot(*v))
+        if speed < cfg.walking_speed_mps:
+            return np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
+        h = v / speed
+        along = np.abs(rel @ h)
+        across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
+        return np.asarray((along <= cfg.spawn_clear_m) & (across <= cfg.leg_lateral_m))
+
     def _isolated(self) -> bool:
+        """No other person track seen in the last ``track_max_coast_s`` within
+        ``isolation_m``."""
         here = self._target.position
+        recent = self._stamp_ns - round(self._cfg.track_max_coast_s * 1e9)
         return all(float(np.hypot(*(t.state.position - here))) >= self._cfg.isolation_m
-                   for t in self._others if t.last_seen_ns == self._stamp_ns)
+                   for t in self._others if t.last_seen_ns >= recent)
 
     def _tracks(self) -> tuple[PersonTrack, ...]:
         rot_t = self._rotation().T
