@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 from fusion_frames import Crowd, crowd_frames, distance, in_laser, legs
+from person_frames import Scene, make_frames
 from synth import Walker
 
 from replay.config import ReplayConfig, apply_overrides
@@ -16,6 +17,8 @@ from replay.fusion_config import FusionConfig
 from replay.lrf_image import px_to_laser
 from replay.rig import Rig, load_profile
 from replay.trackers import Rejection, State, TrackStep, create
+from replay.trackers.fusion import FusionTracker
+from replay.trackers.kalman import CvState
 from replay.trackers.people import pair_clusters
 from replay.types import Frame
 
@@ -147,4 +150,53 @@ def test_it_starts_on_the_person_not_on_a_nearer_object(rig: Rig) -> None:
     assert steps[0].target_xy_m is not None
     assert out[0].truth is not None
     assert distance(steps[0].target_xy_m, in_laser(out[0], rig, out[0].truth.target_xy_m)) < 0.2
+    assert all(s.state is State.TRACKING for s in steps)
+
+
+def test_where_the_target_s_other_leg_may_be_by_hand(rig: Rig) -> None:
+    t = create("fusion")
+    t.reset(rig, FusionConfig())
+    assert isinstance(t, FusionTracker)
+    pts = np.array([[0.8, 0.3], [0.8, 0.4], [0.95, 0.0], [-0.85, -0.3], [0.6, 0.3], [0.5, 0.6]])
+    # walking along +x at 0.5 m/s (>= walking_speed_mps 0.3): |along| <= 0.9 and
+    # |across| <= leg_lateral_m 0.35
+    t._target = CvState(np.array([0.0, 0.0, 0.5, 0.0]), np.eye(4) * 0.01)
+    assert t._near_target(pts).tolist() == [True, False, False, True, True, False]
+    # slower than walking: within spawn_still_m 0.7 (0.6, 0.3): 0.671; (0.5, 0.6): 0.781
+    t._target = CvState(np.array([0.0, 0.0, 0.1, 0.0]), np.eye(4) * 0.01)
+    assert t._near_target(pts).tolist() == [False, False, False, False, True, False]
+
+
+def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> None:
+    # 0.9 m beside the target, farther across its heading than leg_lateral_m
+    beside = Walker((1.3, 0.9), (0.5, 0.0))
+    crowd = Crowd(others=(beside,), n_frames=30)
+    frames = crowd_frames(crowd, rig)
+    steps = run(frames, rig)
+    for s, f in zip(steps, frames, strict=True):
+        assert f.truth is not None
+        assert s.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.3
+        beside_l = in_laser(f, rig, tuple(f.truth.others_xy_m[0]))
+        others = [t for t in s.tracks if not t.is_target]
+        assert any(distance(t.xy_m, beside_l) < 0.3 for t in others)
+
+
+def test_the_camera_vetoes_the_target_s_own_leg_detection(rig: Rig) -> None:
+    # From frame 12 the person's colours are swapped (BGR -> RGB): C_p no longer looks like S
+    frames = make_frames(Scene(n_frames=24))
+    swapped = []
+    for f in frames:
+        if f.index >= 12:
+            assert f.image is not None
+            img = f.image.bgr[..., ::-1].copy()
+            f = dataclasses.replace(f, image=dataclasses.replace(
+                f.image, decoder=lambda im=img: im))
+        swapped.append(f)
+    steps = run(swapped, rig)
+    assert all(s.state is State.TRACKING for s in steps[:12])
+    assert all(s.state is not State.TRACKING for s in steps[12:])
+    assert all(s.chosen_terms is None or s.chosen_terms.terms[7] > 0 for s in steps[12:])
+    # with the veto out of reach the legs alone keep it
+    steps = run(swapped, rig, "fusion.camera_veto=1000")
     assert all(s.state is State.TRACKING for s in steps)
