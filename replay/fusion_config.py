@@ -6,6 +6,12 @@ re-acquisition, and the camera's share of the decision. theta, lambda_6, lambda_
 reacquire_theta, max_coast_s and leg_merge_m are the best trial of ``benchmarks/fusion_sweep/``
 (its ``space.toml`` and ``sweep.json`` are the provenance), rounded to 4 significant digits; the
 other fields keep the physical values given in their comments.
+
+The leg-classifier, pairing, hold, spawn and camera-veto fields (``use_leg_classifier`` ..
+``camera_veto``) were added by hand, not swept: their values are physical (leg spread, walking
+speed) or the swept lambda_7, and they were checked on seed 0 of the hard suite (16 s) only,
+then measured once on the seed-1 holdout (``benchmarks/fusion_sweep/hard_suite.md`` has the
+figures and the commands).
 """
 
 from __future__ import annotations
