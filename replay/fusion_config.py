@@ -6,6 +6,12 @@ re-acquisition, and the camera's share of the decision. theta, lambda_6, lambda_
 reacquire_theta, max_coast_s and leg_merge_m are the best trial of ``benchmarks/fusion_sweep/``
 (its ``space.toml`` and ``sweep.json`` are the provenance), rounded to 4 significant digits; the
 other fields keep the physical values given in their comments.
+
+The leg-classifier, pairing, hold, spawn and camera-veto fields (``use_leg_classifier`` ..
+``camera_veto``) were added by hand, not swept: their values are physical (leg spread, walking
+speed) or the swept lambda_7, and they were checked on seed 0 of the hard suite (16 s) only,
+then measured once on the seed-1 holdout (``benchmarks/fusion_sweep/hard_suite.md`` has the
+figures and the commands).
 """
 
 from __future__ import annotations
@@ -93,6 +99,11 @@ class FusionConfig:
     s_refresh_rate: float = 0.1
     #: Isolated: no other person track nearer the target than this (m).
     isolation_m: float = 1.0
+    #: A candidate whose rho is otherwise not asked (on the target's own leg detection; on a
+    #: held still target's while another track is near) is refused when its camera terms
+    #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 32.12, when n7 = 1 (its C_p
+    #: does not look like S, e.g. another person crossing there).
+    camera_veto: float = 32.12
 
     # --- the target's motion model (constant velocity, odom frame)
     #: Chi-square probability of the 2-dof motion gate (0.9767: chi2 = 7.52); nothing outside
@@ -122,12 +133,48 @@ class FusionConfig:
     person_max_width_m: float = 0.6
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
     leg_merge_m: float = 0.675
+    #: While the target walks at least this fast (m/s) ...
+    walking_speed_mps: float = 0.3
+    #: ... two clusters more than this (m) apart across its heading are not both its legs.
+    leg_lateral_m: float = 0.35
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.
     track_max_coast_s: float = 1.0
     #: A candidate nearer than this (m) to a cluster owned by another track is that person's.
     own_radius_m: float = 0.3
+    #: No person track starts on a cluster where the target's other leg may be: while it walks,
+    #: within this (m) along its heading and ``leg_lateral_m`` across it (the simulated
+    #: person's legs are up to about 0.7 m apart in mid-stride) ...
+    spawn_clear_m: float = 0.9
+    #: ... and while it is slower than ``walking_speed_mps``, within this (m) of it (its
+    #: estimate may lag its legs when it slows down).
+    spawn_still_m: float = 0.7
+    #: A person track nearer than this (m) to the measured target ...
+    absorb_m: float = 0.3
+    #: ... and moving with it (relative speed under this, m/s) was on its legs: dropped.
+    absorb_rel_mps: float = 0.6
+
+    # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
+    #: Use it: when the target's first detection is a leg, only leg clusters measure the target,
+    #: start person tracks or are followed while walking (walls, chairs, table legs are not
+    #: legs); a target in a skirt or coat (no leg at init) keeps every person-sized cluster.
+    use_leg_classifier: bool = True
+    #: A cluster whose P(leg) is at least this is a leg.
+    p_leg_min: float = 0.5
+    #: Clusters: a return joins a cluster closer than this (m) to one of its points among the
+    #: next ``cluster_window_beams`` returns (the leg detector's clustering, which the
+    #: classifier was trained on).
+    cluster_join_m: float = 0.13
+    #: See ``cluster_join_m``.
+    cluster_window_beams: int = 3
+
+    # --- a target standing still or sitting (its legs merge, or stop looking like legs)
+    #: Under this speed (m/s) the target is still ...
+    still_speed_mps: float = 0.25
+    #: ... and any person-sized cluster this near (m) its prediction, no other person's, measures
+    #: it whatever its rho, so it is held rather than lost.
+    hold_radius_m: float = 0.5
 
     def __post_init__(self) -> None:
         _check(self.K >= 1 and self.K_cluster >= 0, "K must be >= 1 and K_cluster >= 0")
@@ -143,6 +190,7 @@ class FusionConfig:
         _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
+        _check(self.camera_veto >= 0, "camera_veto must be >= 0")
         _check(0 < self.gate_p < 1 and 0 < self.track_gate_p < 1, "gate_p must be in (0, 1)")
         _check(self.accel_std_mps2 > 0 and self.meas_std_m > 0, "noise must be > 0")
         _check(self.init_vel_std_mps >= 0 and self.max_pos_std_m > 0, "bad uncertainty")
@@ -151,6 +199,12 @@ class FusionConfig:
         _check(self.reacquire_theta > 0 and -1 <= self.reacquire_corr <= 1, "bad reacquire")
         _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
         _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
+        _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0, "bad walking/lateral")
+        _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,
+                   self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
+        _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")
+        _check(self.cluster_join_m > 0 and self.cluster_window_beams >= 1, "bad clustering")
+        _check(self.still_speed_mps >= 0 and self.hold_radius_m >= 0, "bad still/hold values")
 
     @property
     def lambdas(self) -> tuple[float, ...]:
