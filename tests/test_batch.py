@@ -153,6 +153,11 @@ def test_two_workers_give_results_identical_to_one(one_worker, corpus: list[Path
                                           pd.read_parquet(one_worker.out_dir / unit_dir / rel))
 
 
+def finished(out: Path) -> list[Path]:
+    """Markers of units renamed into place (a unit writes its marker in ``.tmp-*`` first)."""
+    return [p for p in out.glob(f"units/*/{UNIT_MARKER}") if not p.parent.name.startswith(".")]
+
+
 def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Path],
                                                     tmp_path: Path) -> None:
     out = tmp_path / "out"
@@ -164,14 +169,14 @@ def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Pat
                             stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     try:
-        while not list(out.glob(f"units/*/{UNIT_MARKER}")):
+        while not finished(out):
             assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
             assert time.monotonic() < deadline, "no unit finished"
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    done = {p: p.stat().st_mtime_ns for p in out.glob(f"units/*/{UNIT_MARKER}")}
+    done = {p: p.stat().st_mtime_ns for p in finished(out)}
     assert 1 <= len(done) < 4
     assert not (out / "results.parquet").exists()
 
