@@ -132,6 +132,23 @@ def test_scan_features_equal_the_per_cluster_reference() -> None:
         np.testing.assert_allclose(fast[i], ref, rtol=1e-6, atol=1e-9, err_msg=f"cluster {i}")
 
 
+def test_a_subset_of_clusters_keeps_each_ones_features_and_renumbers_the_labels() -> None:
+    angles = np.radians(np.linspace(-120, 120, 683))
+    ranges = np.full(683, 4.0)
+    for centre in (60, 200, 330, 420, 600):
+        ranges[centre - 8:centre + 8] = 1.0 + centre / 300
+    scan = Scan(0, "laser", float(angles[0]), float(angles[1] - angles[0]), 0.02, 20.0, ranges)
+    c = cluster_legs(scan, join_m=0.13, window_beams=3, min_points=3, max_range_m=10.0)
+    keep = np.array([3, 1])
+    sub = c.subset(keep)
+    assert len(sub) == 2
+    np.testing.assert_array_equal(sub.sizes, c.sizes[keep])
+    np.testing.assert_array_equal(sub.labels[c.labels == 3], 0)
+    np.testing.assert_array_equal(sub.labels[c.labels == 1], 1)
+    assert set(sub.labels[(c.labels != 1) & (c.labels != 3)]) == {-1}
+    np.testing.assert_allclose(scan_features(scan, sub), scan_features(scan, c)[keep])
+
+
 def test_a_stray_return_does_not_split_a_cluster() -> None:
     # a far return between two near ones: the near points link over it (window 3), the stray
     # point stands alone; with window 1 the near run splits in two

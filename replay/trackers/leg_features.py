@@ -92,6 +92,19 @@ class LegClusters:
     def __len__(self) -> int:
         return len(self.beams)
 
+    def subset(self, keep: IntArray) -> LegClusters:
+        """The clusters numbered ``keep`` (in that order), renumbered 0.. in ``labels``."""
+        keep = np.asarray(keep, dtype=np.int64)
+        new = np.full(len(self.beams) + 1, -1, dtype=np.int64)  # index -1 maps beams in none
+        new[keep] = np.arange(len(keep))
+        beams = tuple(self.beams[k] for k in keep)
+        points = tuple(self.points_xy_m[k] for k in keep)
+        return LegClusters(
+            beams, points, self.centroids_xy_m[keep], new[self.labels],
+            np.concatenate(beams) if beams else np.zeros(0, dtype=np.int64),
+            np.concatenate(points) if points else np.zeros((0, 2)),
+            self.sizes[keep])
+
 
 def _no_clusters(n_beams: int) -> LegClusters:
     return LegClusters((), (), np.zeros((0, 2)), np.full(n_beams, -1, dtype=np.int64),

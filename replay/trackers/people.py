@@ -168,7 +168,5 @@ def leg_clusters(scan: Scan, *, join_m: float, window_beams: int, min_points: in
     cents = c.centroids_xy_m[keep]
     if forest is None or len(keep) == 0:
         return cents, sizes, np.zeros(len(keep), dtype=bool)
-    sub = type(c)(tuple(c.beams[k] for k in keep), tuple(c.points_xy_m[k] for k in keep), cents,
-                  c.labels)
-    p_leg = forest.predict(scan_features(scan, sub))
+    p_leg = forest.predict(scan_features(scan, c.subset(keep)))
     return cents, sizes, p_leg >= p_leg_min
