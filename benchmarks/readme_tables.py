@@ -183,7 +183,7 @@ def protocol(work: Path) -> str:
         for name, values in cells.items():
             ref = PAPER_TABLE1.get(name, ("", "", "")) if paper else ("", "", "")
             lines.append(f"| {name} | " + " | ".join([*values, *ref]) + " |")
-    return "\n".join(lines).replace("|  |", "| |")
+    return re.sub(r"\|  (?=\|)", "| ", "\n".join(lines))  # empty cells as "| |"
 
 
 #: The hard suite's columns: hard_suite.py spec -> README title.
