@@ -70,3 +70,17 @@ def test_suggest_run_is_ranked_and_stable(rec: Path, tmp_path: Path) -> None:
     assert [e.id for e in first] == [e.id for e in suggest_run(run)]
     assert len(first) == 1
     assert flagged_frames(first[0]) == 2
+
+
+def test_add_and_list_open_the_recording_with_rig_and_clock(tmp_path: Path) -> None:
+    rec = tiago_bag(tmp_path / "walk.mcap", BagFormat.MCAP, BagSpec(duration_s=2.0))
+    res = CliRunner().invoke(app, ["annotate", "add", str(rec), "-t", "alg1", "--at", "1.0",
+                                   "--clock", "log", "--rig", "tiago-webcam"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(app, ["annotate", "list", str(rec), "--clock", "log"])
+    assert res.exit_code == 0, res.output
+    assert "1 event(s)" in res.output
+    bad = CliRunner().invoke(app, ["annotate", "add", str(rec), "-t", "alg1", "--at", "1.0",
+                                   "--rig", str(tmp_path / "nosuch.toml")])
+    assert bad.exit_code == 2
+    assert len(load_annotations(rec)) == 1

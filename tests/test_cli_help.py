@@ -64,7 +64,8 @@ def test_out_options_take_dash_o_and_frame_readers_take_rig_and_clock(cmd: list[
     if out is not None:
         assert "-o" in out.opts
         assert out.required or out.show_default is not False
-    if cmd[0] in ("run", "score", "report", "batch", "info"):
+    if cmd[0] in ("run", "score", "report", "batch", "info") or cmd[:2] in (
+            ["annotate", "add"], ["annotate", "list"]):
         assert _option(cmd, "--rig") is not None
         assert _option(cmd, "--clock") is not None
 

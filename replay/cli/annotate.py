@@ -28,7 +28,7 @@ from replay.annotations import (
     remove_annotation,
     sidecar_path,
 )
-from replay.cli.common import handle_errors
+from replay.cli.common import ClockOpt, RigOpt, frame_overrides, handle_errors
 from replay.errors import ConfigError, OutputError, ReplayError
 
 annotate_app = typer.Typer(help="Add, list, remove and suggest annotations of a recording.",
@@ -41,19 +41,24 @@ ConfigOpt = Annotated[Path | None, typer.Option(
     "--config", help="TOML config (topics) for opening the recording.", show_default=False)]
 
 
-def recording_span_ns(recording: Path, config: Path | None = None) -> tuple[int, int]:
-    """The recording's first and last message times: ``open_frames(...).meta``."""
+def recording_span_ns(recording: Path, config: Path | None = None,
+                      overrides: list[str] | None = None) -> tuple[int, int]:
+    """The recording's first and last message times: ``open_frames(...).meta``.
+
+    ``overrides``: ``--rig`` / ``--clock`` as config overrides (``frame_overrides``), so the
+    recording opens as ``replay run`` opens it."""
     from replay.config import load_config
     from replay.frames import open_frames
 
-    cfg = load_config(config)
+    cfg = load_config(config, overrides)
     with open_frames(recording, cfg.frames) as stream:
         return int(stream.meta.start_ns), int(stream.meta.end_ns)
 
 
-def recording_start_ns(recording: Path, config: Path | None = None) -> int:
+def recording_start_ns(recording: Path, config: Path | None = None,
+                       overrides: list[str] | None = None) -> int:
     """The recording's first-message time: ``open_frames(...).meta.start_ns``."""
-    return recording_span_ns(recording, config)[0]
+    return recording_span_ns(recording, config, overrides)[0]
 
 
 #: Absolute times may stray this far outside the recording's log-time span (header stamps).
@@ -114,16 +119,19 @@ def add(
     note: Annotated[str, typer.Option("--note", help="Free text.")] = "",
     force: ForceOpt = False,
     config: ConfigOpt = None,
+    rig: RigOpt = None,
+    clock: ClockOpt = None,
 ) -> None:
     """Add one event (a moment, or a span with --until)."""
     check_tracker(tracker)
     relative = not all(is_absolute_time(t) for t in (at, until) if t is not None)
+    opened = frame_overrides(rig, clock)
     span: tuple[int, int] | None
     if relative:
-        span = recording_span_ns(path, config)
+        span = recording_span_ns(path, config, opened)
     else:  # absolute times need only the recording's bytes; its span is checked when readable
         try:
-            span = recording_span_ns(path, config)
+            span = recording_span_ns(path, config, opened)
         except ReplayError:
             span = None
     start_ns = span[0] if relative and span is not None else 0
@@ -147,6 +155,8 @@ def list_(
         "--kind", help="Only this kind.", show_default=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the events as JSON.")] = False,
     config: ConfigOpt = None,
+    rig: RigOpt = None,
+    clock: ClockOpt = None,
 ) -> None:
     """List the events (times in seconds from the recording start)."""
     events = [e for e in load_annotations(path)
@@ -154,7 +164,8 @@ def list_(
     if as_json:
         typer.echo(json.dumps([e.to_dict() for e in events], indent=2))
         return
-    _print_events(events, recording_start_ns(path, config) if events else None)
+    _print_events(events, recording_start_ns(path, config, frame_overrides(rig, clock))
+                  if events else None)
     typer.echo(f"{len(events)} event(s) in {sidecar_path(path)}")
 
 
