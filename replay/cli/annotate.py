@@ -50,7 +50,7 @@ def recording_span_ns(recording: Path, config: Path | None = None,
     from replay.config import load_config
     from replay.frames import open_frames
 
-    cfg = load_config(config, overrides)
+    cfg = load_config(config, overrides or [])
     with open_frames(recording, cfg.frames) as stream:
         return int(stream.meta.start_ns), int(stream.meta.end_ns)
 
