@@ -109,11 +109,12 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
     target = -1
     d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1)) if n else \
         np.zeros((0, 0))
+    near_i, near_j = np.nonzero(np.triu(d < merge_m, 1))  # every pair nearer than merge_m
     if prior is not None and n:
         xy, s_inv, gate = prior
         ok = leg if legs_only else np.ones(n, dtype=bool)
         options = [[i] for i in range(n) if ok[i]]
-        ii, jj = np.nonzero(np.triu(d < merge_m, 1))
+        ii, jj = near_i, near_j
         if heading is not None:
             sep = cents[ii] - cents[jj]
             across = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0])
@@ -131,9 +132,8 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
             out.append(_pair_mean(cents, sizes, best))
             out_leg.append(bool(leg[best].any()))
     mate = np.full(n, -1)
-    ii, jj = np.nonzero(np.triu(d < merge_m, 1))
-    for k in np.argsort(d[ii, jj], kind="stable"):  # nearest pairs first, each leg once
-        i, j = ii[k], jj[k]
+    for k in np.argsort(d[near_i, near_j], kind="stable"):  # nearest pairs first, each leg once
+        i, j = near_i[k], near_j[k]
         if not (used[i] or used[j]) and mate[i] < 0 and mate[j] < 0:
             mate[i], mate[j] = j, i
     for i in range(n):
@@ -164,7 +164,7 @@ def leg_clusters(scan: Scan, *, join_m: float, window_beams: int, min_points: in
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
     span = np.array([float(np.hypot(*(p.max(axis=0) - p.min(axis=0)))) for p in c.points_xy_m])
     keep = np.flatnonzero(span <= max_width_m)
-    sizes = np.array([len(b) for b in c.beams], dtype=np.float64)[keep]
+    sizes = c.sizes[keep].astype(np.float64)
     cents = c.centroids_xy_m[keep]
     if forest is None or len(keep) == 0:
         return cents, sizes, np.zeros(len(keep), dtype=bool)
