@@ -238,6 +238,14 @@ def scored_runs(out: Path, specs: Sequence[Spec]) -> list[dict[str, Any]]:
     return runs
 
 
+def cause_counts(runs: Sequence[dict[str, Any]], key: str) -> list[int]:
+    """Episodes of ``runs`` per cause (replay.attribution's CAUSES order); ``key`` is ``fp`` or
+    ``lost``, the prefix of the scored runs' ``<key>_<cause>`` columns."""
+    from replay.attribution import CAUSES
+
+    return [sum(int(r.get(f"{key}_{c}") or 0) for r in runs) for c in CAUSES]
+
+
 def causes_markdown(runs: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
     """False-positive and lost episodes per tracker and cause (replay.attribution), with the
     most common cause per group."""
@@ -248,11 +256,10 @@ def causes_markdown(runs: Sequence[dict[str, Any]], labels: Sequence[str]) -> st
     for label in labels:
         mine = [r for r in runs if r["label"] == label]
         for kind, key in (("false positive", "fp"), ("lost", "lost")):
-            counts = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine) for c in CAUSES]
+            counts = cause_counts(mine, key)
             groups = []
             for g in sorted({str(r.get("group")) for r in mine}):
-                per = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine if str(r.get("group")) == g)
-                       for c in CAUSES]
+                per = cause_counts([r for r in mine if str(r.get("group")) == g], key)
                 if sum(per):
                     best = max(range(len(CAUSES)), key=lambda i: (per[i], -i))
                     groups.append(f"{g} {CAUSES[best]} {per[best]}/{sum(per)}")

@@ -14,6 +14,7 @@ Each table is a function below and sits in README.md between ``<!-- table:NAME -
   positive / lost and mu per group, through ``benchmarks/hard_suite.py``.
 * ``paper``: the same trackers on the paper suite (2 seeds per speed and clothing, 30 s).
 * ``causes``: the hard suite's false-positive and lost episodes per cause (``replay.attribution``).
+* ``perf``: the performance figures of the benchmark scripts, beside their targets.
 * ``protocol``: the reduced protocol (``replay protocol --runs 2 --duration-s 30``) and the same
   recordings replayed with the variant (``replay batch ... --set ...``), beside the paper's
   Table 1.
@@ -22,7 +23,8 @@ The figures depend on the renderer (RENDERER, PyBullet's EGL plugin: ``apt-get i
 libegl-mesa0 libgl1-mesa-dri``) and on the versions in ``constraints.txt``; install with
 ``pip install -e '.[all]' -c constraints.txt`` to reproduce them. Work goes to ``--work DIR``
 (default ``readme_tables_work/``), where finished recordings and units are kept between runs.
-The performance table is not made here: each benchmark script prints its own figures.
+The ``perf`` table runs each benchmark script in a fresh process and reads its figures from the
+script's own output, so it changes with the machine and its load (its last row says the load).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))  # alg1_variants and hard_suite, beside this file
 README = ROOT / "README.md"
 DURATION_S = 30.0
 #: The simulator's camera renderer of every table's recordings. Pinned: another renderer draws
@@ -71,7 +74,6 @@ def simulated(work: Path) -> list[tuple[str, Path]]:
     import dataclasses
     import os
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     import hard_suite as hs
 
     from replay.sim.scenario import builtin_scenario
@@ -111,7 +113,6 @@ def variants(work: Path) -> str:
 
     Each (recording, variant) result is kept in ``work/variants/`` under the recording's hash,
     so a second run (``--diff`` after ``--print``) costs nothing."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     from alg1_variants import evaluate
 
     from replay.atomic import atomic_write_text
@@ -192,13 +193,14 @@ HARD_SPECS = {"alg1": "alg1", "alg1-common30": "alg1 variant", "mil-30": "mil (3
 HARD_DURATION_S = 16.0
 
 
+@functools.cache
 def _suite_runs(work: Path, name: str) -> tuple[Any, Any, list[Any]]:
     """A suite replayed by every spec of HARD_SPECS through benchmarks/hard_suite.py: the hard
     suite with one seed per case cut to 16 s, or the paper suite with 2 seeds cut to 30 s.
-    Returns (the hard_suite module, its results rows, the specs)."""
+    Returns (the hard_suite module, its results rows, the specs); once per process, as the
+    ``hard`` and ``causes`` tables share it."""
     import os
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     import hard_suite as hs
 
     from replay.sim.suites import suite
@@ -251,7 +253,7 @@ def causes(work: Path) -> str:
     for s in specs:
         mine = [r for r in runs if r["label"] == s.label]
         for kind, key in (("false positive", "fp"), ("lost", "lost")):
-            n = [sum(int(r.get(f"{key}_{c}") or 0) for r in mine) for c in CAUSES]
+            n = hs.cause_counts(mine, key)
             lines.append(f"| {HARD_SPECS[s.label]} | {kind} | {sum(n)} | "
                          + " | ".join(map(str, n)) + " |")
     return "\n".join(lines)
@@ -294,8 +296,8 @@ def _perf_memory() -> str:
 
 def _perf_rerun() -> str:
     out = _bench(("rerun_overhead.py",))
-    best, med = re.search(r"ratio with/without \(best\): ([\d.]+)x\s+\(median: ([\d.]+)x",
-                          out).groups()  # type: ignore[union-attr]
+    best = _find(r"ratio with/without \(best\): ([\d.]+)x", out, "rerun")[0]
+    med = _find(r"ratio with/without \(best\): [\d.]+x\s+\(median: ([\d.]+)x", out, "rerun")[0]
     per_min = _find(r"\.rrd size \(full\): .* = ([\d.]+) MB per minute", out, "rrd")[0]
     return (f"{float(best):.2f}x best, {float(med):.2f}x median; {float(per_min):.0f} MB of "
             ".rrd a minute")
