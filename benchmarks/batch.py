@@ -1,5 +1,8 @@
 """Batch throughput: 1 vs 2 local workers, and Ray's overhead against local processes (DESIGN 13).
 
+Also what the preloaded fork server saves: 1 worker with units forked from it against units
+spawned as new interpreters (the same units, identical results), in wall seconds per unit.
+
 Target: 2 workers give at least 1.8x the throughput of 1 on 2 cores. Every run starts from an empty
 cache, so each unit is really computed. Prints the ratios measured in this run and the absolute
 times.
@@ -66,6 +69,7 @@ def main() -> None:
         units = len(paths) * len(TRACKERS)
         t1, r1 = _timed(paths, tmp / "w1", LocalExecutor(1))
         t2, r2 = _timed(paths, tmp / "w2", LocalExecutor(2))
+        ts, rs = _timed(paths, tmp / "spawn", LocalExecutor(1, preload=False))
         same = r1.results.equals(r2.results)
         print(f"units: {units} ({len(paths)} recordings x {len(TRACKERS)} trackers), "
               f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} "
@@ -74,6 +78,9 @@ def main() -> None:
         print(f"local 2 workers: {t2:7.2f} s  ({units / t2:.3f} units/s)")
         print(f"throughput 2 vs 1 workers: {t1 / t2:.2f}x (target >= 1.8x on 2 cores)")
         print(f"results identical 1 vs 2 workers: {same}")
+        print(f"local 1 worker, spawned units: {ts:7.2f} s; the fork server saves "
+              f"{(ts - t1) / units:.2f} s per unit ({ts / t1:.2f}x); results identical: "
+              f"{rs.results.equals(r1.results)}")
         if args.no_ray:
             return
         try:

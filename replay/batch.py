@@ -2,9 +2,11 @@
 
 Why one unit per fresh process (DESIGN 6): OpenCV's TrackerMIL draws from a process-wide random
 state, so a tracker's output would depend on what ran before it in the same process. Every unit
-therefore runs in a process of its own: a ``spawn`` pool with ``max_tasks_per_child=1`` locally,
-``@ray.remote(max_calls=1)`` tasks on Ray. The result of a unit depends only on its inputs, so
-``--workers 1``, ``--workers N`` and Ray give identical results.
+therefore runs in a process of its own: locally a pool with ``max_tasks_per_child=1`` whose
+processes are forked from a fork server that only imported the libraries
+(``replay.worker_preload``), on Ray ``@ray.remote(max_calls=1)`` tasks that each spawn a plain
+child. The result of a unit depends only on its inputs, so ``--workers 1``, ``--workers N`` and
+Ray give identical results.
 
 Cache layout under the batch folder ``DIR``:
 
@@ -43,6 +45,7 @@ from replay.atomic import atomic_path, atomic_write_text
 from replay.config import ReplayConfig, config_hash, replay_config_from_dict, to_dict
 from replay.errors import OutputError, ReplayError, SourceError
 from replay.manifest import recording_files, recording_hash
+from replay.threads import pin_threads
 
 log = logging.getLogger("replay.batch")
 
@@ -282,14 +285,27 @@ class Outcome:
     error: str | None = None
 
 
-#: Thread pools a unit may start; one thread each, so N workers use N cores and no more.
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: The module the local fork server imports once for all its units (see its docstring).
+PRELOAD = "replay.worker_preload"
+
+
+def unit_context(preload: bool = True) -> Any:
+    """The multiprocessing context of local units: forked from a preloaded fork server.
+
+    Every unit still gets a process of its own that ran nothing before it; only the imports are
+    shared. Where there is no fork server (not POSIX), or ``preload`` is False, units are
+    spawned (each a new interpreter).
+    """
+    if not preload or "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload([PRELOAD])
+    return ctx
 
 
 def single_threaded() -> None:
     """Process initialiser: a unit runs on one core (workers, not threads, give parallelism)."""
-    for name in THREAD_ENV:
-        os.environ[name] = "1"
+    pin_threads()
 
 
 def execute_unit(unit: Unit, fn: UnitFn = replay_unit) -> dict[str, Any]:
@@ -344,16 +360,31 @@ def load_done(unit: Unit) -> dict[str, Any] | None:
     return record
 
 
+def process_alive(pid: int) -> bool:
+    """Whether ``pid`` runs. A zombie does not: a killed batch's workers can stay zombies for
+    good where the machine's init does not reap orphans (containers)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True  # no procfs: the signal said it exists
+    return stat.rpartition(")")[2].split()[:1] != ["Z"]
+
+
 def remove_stale(units_dir: Path) -> None:
     """Remove the temp folders of units whose process is gone (a killed batch leaves them)."""
     for tmp in units_dir.glob(".tmp-*"):
         try:
             pid = int(tmp.name.rsplit("-", 1)[1])
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            shutil.rmtree(tmp, ignore_errors=True)
-        except (ValueError, IndexError, PermissionError):
+        except (ValueError, IndexError):
             continue
+        if not process_alive(pid):
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------- executors
@@ -375,17 +406,19 @@ class Executor(Protocol):
 
 
 class LocalExecutor:
-    """A spawn process pool where every task gets a fresh process (``max_tasks_per_child=1``)."""
+    """A process pool where every task gets a fresh process (``max_tasks_per_child=1``), forked
+    from a preloaded fork server (:func:`unit_context`; ``preload=False``: spawned)."""
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, *, preload: bool = True) -> None:
         self.workers = max(1, workers or os.cpu_count() or 1)
+        self.preload = preload
         self.name = f"local processes ({self.workers} worker{'s' * (self.workers > 1)})"
 
     def map(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]
             ) -> Iterator[tuple[int, Any]]:
         if not args:
             return
-        ctx = multiprocessing.get_context("spawn")
+        ctx = unit_context(self.preload)
         with cf.ProcessPoolExecutor(max_workers=min(self.workers, len(args)), mp_context=ctx,
                                     max_tasks_per_child=1, initializer=single_threaded) as pool:
             futures = {pool.submit(fn, *a): i for i, a in enumerate(args)}

@@ -250,10 +250,12 @@ def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None, fingerp
 
 def sim_jobs(out: Path, *, loop: Loop, columns: Sequence[Column], runs: int, seed: int,
              cfg: ReplayConfig) -> list[SimJob]:
-    """The recordings a protocol needs, in a stable order."""
+    """The recordings a protocol needs, in a stable order: run by run, each run over the four
+    speed and clothing combinations, so that a protocol stopped part-way has the same share of
+    each combination."""
     from replay.sim.suites import suite
 
-    scenarios = list(suite("paper", runs=runs, seed=seed))
+    scenarios = sorted(suite("paper", runs=runs, seed=seed), key=lambda sc: sc.seed)
     rec_dir = out / RECORDINGS_DIR
     if loop is Loop.OPEN:
         return [SimJob(sc, rec_dir) for sc in scenarios]
@@ -441,15 +443,19 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
 
 def _units(out: Path, made: Sequence[SimJob], cols: Sequence[Column], cfg: ReplayConfig,
            loop: Loop) -> list[Unit]:
+    """The units of every column, run by run (each recording's columns together), so that a
+    protocol stopped part-way has every column on the same recordings."""
     recordings = open_batch([j.path for j in made], out)
     by_path = {r.path.resolve(): r for r in recordings}
-    units: list[Unit] = []
-    for col in cols:
+    order = {j.path.resolve(): k for k, j in enumerate(made)}
+    units: list[tuple[int, int, Unit]] = []
+    for c, col in enumerate(cols):
         mine = [by_path[j.path.resolve()] for j in made
                 if loop is Loop.OPEN or j.column == col.label]
-        units += make_units(mine, [col.tracker], col.config(cfg), out / UNITS_DIR,
-                            extra={"label": col.label, "loop": loop.value})
-    return units
+        units += [(order[Path(u.recording).resolve()], c, u) for u in make_units(
+            mine, [col.tracker], col.config(cfg), out / UNITS_DIR,
+            extra={"label": col.label, "loop": loop.value})]
+    return [u for _, _, u in sorted(units, key=lambda t: t[:2])]
 
 
 def _run_units(units: Sequence[Unit], ex: Executor, on_start: Callable[..., None] | None,

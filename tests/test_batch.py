@@ -23,6 +23,7 @@ from replay.batch import (
     expand_paths,
     hash_recordings,
     make_units,
+    process_alive,
     run_batch,
     unit_key,
 )
@@ -147,10 +148,49 @@ def test_two_workers_give_results_identical_to_one(one_worker, corpus: list[Path
     two = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=tmp_path,
                     executor=LocalExecutor(2), report=False)
     pd.testing.assert_frame_equal(comparable(two.results), comparable(one_worker.results))
-    for unit_dir, tables in zip(two.results["unit_dir"], two.results["tables"], strict=True):
+    assert_same_tables(two, one_worker)
+
+
+def assert_same_tables(a, b) -> None:
+    """Every tracker table of batch ``a`` equals the same unit's table in batch ``b``."""
+    for unit_dir, tables in zip(a.results["unit_dir"], a.results["tables"], strict=True):
         for rel in json.loads(tables).values():
-            pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / unit_dir / rel),
-                                          pd.read_parquet(one_worker.out_dir / unit_dir / rel))
+            pd.testing.assert_frame_equal(pd.read_parquet(a.out_dir / unit_dir / rel),
+                                          pd.read_parquet(b.out_dir / unit_dir / rel))
+
+
+def test_units_forked_from_the_fork_server_equal_spawned_units(one_worker, corpus: list[Path],
+                                                               tmp_path: Path) -> None:
+    """The preload shares imports only: a spawned interpreter per unit gives the same tables."""
+    spawned = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=tmp_path,
+                        executor=LocalExecutor(1, preload=False), report=False)
+    assert_same_tables(spawned, one_worker)
+
+
+def test_the_fork_server_preload_leaves_one_thread() -> None:
+    """Forking is safe only from a single-threaded process: the preload must start no thread."""
+    code = "import replay.worker_preload as w; print(w.thread_count())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={k: v for k, v in os.environ.items()
+                                          if k != "JE_ARROW_MALLOC_CONF"})
+    assert int(out.stdout.strip()) in (0, 1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs procfs")
+def test_a_zombie_worker_counts_as_gone() -> None:
+    """A killed batch's workers may stay zombies (an init that never reaps): their temp folders
+    must still be cleared."""
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 30
+    while Path(f"/proc/{child.pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z":
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    try:
+        assert not process_alive(child.pid)
+        assert process_alive(os.getpid())
+    finally:
+        child.wait()
+    assert not process_alive(child.pid)
 
 
 def finished(out: Path) -> list[Path]:
