@@ -218,16 +218,22 @@ class FusionTracker:
 
     def probe(self, frame: Frame, xy_m: tuple[float, float]) -> RhoTerms | None:
         """rho and its terms at a laser-frame point of ``frame`` (Probing; after init only)."""
+        return self.probe_many(frame, [xy_m])[0]
+
+    def probe_many(self, frame: Frame, xy_m: npt.ArrayLike) -> list[RhoTerms | None]:
+        """:meth:`probe` at (M, 2) points in one vectorised :meth:`_score` (the inspection asks
+        for about 35 points a frame: one by one they cost more than the step itself)."""
+        pts = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         if self._ref is None:
-            return None
-        px = round_px(laser_to_px(np.asarray([xy_m]), self._cfg.lrf))
+            return [None] * len(pts)
+        px = round_px(laser_to_px(pts, self._cfg.lrf))
         if frame.stamp_ns == self._stamp_ns and self._img is not None:
             scored = self._score(px, self._img, self._hs, self._tau_hist)
         else:
             bgr = image_bgr(frame)
             hs = HsImage(bgr, self._cfg.hist_stride_px) if bgr is not None else None
             scored = self._score(px, lrf_image(frame.scan, self._cfg.lrf), hs, None)
-        return scored.rho_terms(0)
+        return [scored.rho_terms(i) for i in range(len(pts))]
 
     # ------------------------------------------------------------------ step
 
