@@ -61,6 +61,22 @@ def process_start_cpu_s() -> float:
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def _nothing() -> None:
+    return None
+
+
+def forked_start_s(n: int = 8) -> float:
+    """Wall seconds per task of a unit process forked from the preloaded fork server (what a
+    local protocol worker costs now), one worker, the server already up."""
+    from replay.batch import LocalExecutor
+
+    ex = LocalExecutor(1)
+    list(ex.map(_nothing, [()]))  # the server starts and imports once
+    t0 = time.perf_counter()
+    list(ex.map(_nothing, [()] * n))
+    return (time.perf_counter() - t0) / n
+
+
 def unit_split(rec: Path, col: Column, cfg: ReplayConfig, tmp: Path) -> dict[str, float]:
     """CPU seconds of reading, tracker steps and the rest of one replay unit."""
     ccfg = col.config(cfg)
@@ -106,7 +122,8 @@ def main() -> None:
     sc = next(s for s in suite("paper", runs=1) if "trousers_v0.5" in s.name)
     full = list(suite("paper", runs=PAPER_RUNS))
     full_s = sum(s.duration_s for s in full)
-    start = process_start_cpu_s()
+    spawned = process_start_cpu_s()
+    start = forked_start_s()
 
     def setup() -> None:
         with Simulation(sc, renderer=renderer):
@@ -115,7 +132,8 @@ def main() -> None:
     setup_s, _ = cpu(setup)
     print(f"recording {sc.name} cut to {d:g} s; renderer {renderer.value}; columns "
           f"{', '.join(c.label for c in cols)}")
-    print(f"worker process start {start:.2f} CPU s; simulation set-up {setup_s:.2f} CPU s")
+    print(f"worker process start {start:.2f} s forked from the fork server ({spawned:.2f} CPU s "
+          f"for a spawned interpreter); simulation set-up {setup_s:.2f} CPU s")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         sim_cpu, made = cpu(simulate, sc, tmp / "open", duration_s=d, renderer=renderer)
@@ -128,7 +146,8 @@ def main() -> None:
                                                                        follow=col.tracker))
             c_cpu, _ = cpu(simulate, driven, tmp / "closed" / col.label, duration_s=d,
                            renderer=renderer,
-                           follow_config=col.config(cfg).tracker(col.tracker))
+                           follow_config=col.config(cfg).tracker(col.tracker),
+                           keep_steps=True)
             closed_rate[col.label] = max(0.0, c_cpu - setup_s) / made.duration_s
             print(f"simulation, {col.label} driving: {closed_rate[col.label]:.3f} CPU s per "
                   f"simulated s ({1 / closed_rate[col.label]:.2f}x real time)")
@@ -142,14 +161,18 @@ def main() -> None:
                   f"+ process start {start:.2f}")
     n = len(full)
     unit_cpu = sum(n * start + full_s * u["total"] / made.duration_s for u in units.values())
+    # closed loop: the unit scores the steps the simulation kept, its tracker does not run again
+    unit_closed = sum(n * start + full_s * (u["total"] - u["tracker"]) / made.duration_s
+                      for u in units.values())
     sim_open = n * (start + setup_s) + full_s * open_rate
     sim_closed = sum(n * (start + setup_s) + full_s * r for r in closed_rate.values())
     print(f"\nfull protocol: {n} scenarios, {full_s:.0f} simulated s, {len(cols)} columns; "
           f"projected wall time on {PROJECTED_CORES} cores:")
-    for loop, sim_total, target in (("open", sim_open, 1.5), ("closed", sim_closed, 3.0)):
-        hours = (sim_total + unit_cpu) / PROJECTED_CORES / 3600
+    for loop, sim_total, unit_total, target in (("open", sim_open, unit_cpu, 1.5),
+                                                ("closed", sim_closed, unit_closed, 3.0)):
+        hours = (sim_total + unit_total) / PROJECTED_CORES / 3600
         print(f"  {loop:>6} loop: simulation {sim_total / 3600:.2f} CPU h + units "
-              f"{unit_cpu / 3600:.2f} CPU h -> {hours:.2f} h (target {target:g} h)")
+              f"{unit_total / 3600:.2f} CPU h -> {hours:.2f} h (target {target:g} h)")
 
 
 if __name__ == "__main__":

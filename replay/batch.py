@@ -256,14 +256,19 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def replay_unit(unit: Unit, out_dir: Path) -> dict[str, Any]:
-    """Run one unit through ``run_replay`` (no sinks) into ``out_dir``; return its results row."""
+def replay_unit(unit: Unit, out_dir: Path, recorded: Sequence[Any] | None = None
+                ) -> dict[str, Any]:
+    """Run one unit through ``run_replay`` (no sinks) into ``out_dir``; return its results row.
+
+    ``recorded``: the tracker's steps computed before (``run_replay``'s ``recorded``).
+    """
     from replay.runner import run_replay
 
     cfg = unit.config()
     # This process is already fresh and runs one tracker: no second process inside (DESIGN 6).
     result = run_replay(unit.recording, [unit.tracker], cfg, out_dir=out_dir, sinks=(),
-                        isolate=False, recording_sha256=unit.recording_sha256)
+                        isolate=False, recording_sha256=unit.recording_sha256,
+                        recorded=None if recorded is None else {unit.tracker: recorded})
     tsum = result.summary["trackers"][unit.tracker]
     row: dict[str, Any] = group_fields(unit.name, result.summary)
     row.update(scored=tsum.get("scored", True), source=tsum.get("source"))

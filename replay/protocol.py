@@ -45,6 +45,8 @@ import hashlib
 import json
 import logging
 import os
+import pickle
+import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -52,7 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from replay import __version__
-from replay.atomic import atomic_write_text
+from replay.atomic import atomic_write_bytes, atomic_write_text
 from replay.batch import (
     UNIT_MARKER,
     UNITS_DIR,
@@ -198,6 +200,11 @@ def _marker(path: Path) -> Path:
     return path.with_name(f".{path.name}.scenario")
 
 
+def steps_file(path: Path) -> Path:
+    """Where a closed-loop recording's tracker steps are kept (beside its marker)."""
+    return path.with_name(f".{path.name}.steps.pkl")
+
+
 def _fingerprint(scenario: Any, duration_s: float | None, follow_config: Any = None) -> str:
     # Scenarios and configs are frozen dataclasses of plain values: their repr is stable.
     extra = "" if follow_config is None else f"|{follow_config!r}"
@@ -237,13 +244,17 @@ def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None, fingerp
     # llvmpipe would start a thread per core; a worker is one core (replay.batch.single_threaded)
     os.environ.setdefault("LP_NUM_THREADS", "1")
     cpu0, wall0 = time.process_time(), time.perf_counter()
+    closed = follow_config is not None
     try:
         result = simulate(scenario, out_dir, duration_s=duration_s, renderer=renderer,
-                          follow_config=follow_config)
+                          follow_config=follow_config, keep_steps=closed)
     except ReplayError as err:
         return {"error": str(err)}
     cost = {"cpu_s": time.process_time() - cpu0, "wall_s": time.perf_counter() - wall0,
             "sim_s": result.duration_s, "renderer": result.renderer}
+    if closed:  # before the marker: a recording counts as made with its steps
+        atomic_write_bytes(steps_file(result.path), pickle.dumps(
+            {"fingerprint": fingerprint, "steps": result.steps}, protocol=5))
     atomic_write_text(_marker(result.path), json.dumps({"fingerprint": fingerprint, **cost}))
     return {"path": str(result.path), "cost": cost}
 
@@ -324,11 +335,52 @@ def simulate_suite(out_dir: Path, *, runs: int, duration_s: float | None, seed: 
 # --------------------------------------------------------------------------- units
 
 
+def recorded_steps(unit: Unit) -> Any:
+    """The closed-loop simulation's own steps for ``unit``, or None (open loop; another frames
+    config than the simulator's pairing; no or an unreadable steps file).
+
+    The file is the protocol's own cache, written by :func:`simulate_one` beside the recording.
+    """
+    from replay.config import FramesConfig
+
+    if unit.extra.get("loop") != Loop.CLOSED.value or unit.config().frames != FramesConfig():
+        return None
+    path = Path(unit.recording)
+    try:
+        data = pickle.loads(steps_file(path).read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+        return None
+    marker = read_marker(path) or {}
+    if not isinstance(data, dict) or data.get("fingerprint") != marker.get("fingerprint"):
+        return None  # steps of another simulation of this name
+    return data.get("steps")
+
+
 def protocol_unit(unit: Unit, out_dir: Path) -> dict[str, Any]:
-    """``replay_unit`` plus the column label, the loop and what the unit cost (CPU, wall)."""
+    """``replay_unit`` plus the column label, the loop and what the unit cost (CPU, wall).
+
+    In closed loop the tracker already ran inside the simulation, on the frames of the
+    recording: its kept steps are scored instead of running it again (``steps`` is
+    ``recorded``); steps that do not fit the frames are dropped and the tracker runs
+    (``replayed``).
+    """
+    from replay.stepping import StepsMismatchError
+
     cpu0, wall0 = time.process_time(), time.perf_counter()
-    row = replay_unit(unit, out_dir)
-    row.update(unit_cpu_s=time.process_time() - cpu0, unit_wall_s=time.perf_counter() - wall0)
+    steps = recorded_steps(unit)
+    row: dict[str, Any] | None = None
+    if steps is not None:
+        try:
+            row = replay_unit(unit, out_dir, recorded=steps)
+        except StepsMismatchError as err:
+            log.warning("%s: %s; running the tracker", unit.name, err)
+            for child in Path(out_dir).iterdir():
+                shutil.rmtree(child) if child.is_dir() else child.unlink()
+    used = "recorded" if row is not None else "replayed"
+    if row is None:
+        row = replay_unit(unit, out_dir)
+    row.update(unit_cpu_s=time.process_time() - cpu0, unit_wall_s=time.perf_counter() - wall0,
+               steps=used)
     row.update({k: v for k, v in unit.extra.items() if k in ("label", "loop")})
     return row
 

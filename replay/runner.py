@@ -36,7 +36,7 @@ from replay.rig import Rig
 from replay.run_folders import check_folder, folder_name
 from replay.scoring import classify_frame, score_run
 from replay.sinks import RunMeta, ScoredStep, Sink
-from replay.stepping import Job, LocalSteps, StepSource, WorkerSteps
+from replay.stepping import Job, LocalSteps, RecordedSteps, StepSource, WorkerSteps
 from replay.summary import build_summary, run_manifest, tracker_entry, write_summary
 from replay.table import TableWriter
 from replay.trackers.base import TrackStep
@@ -172,6 +172,7 @@ def run_replay(
     isolate: bool = True,
     recording_sha256: str | None = None,
     tracker_progress: TrackerProgress | None = None,
+    recorded: Mapping[str, Sequence[TrackStep]] | None = None,
 ) -> RunResult:
     """Replay ``path`` through ``trackers`` and write ``<out_dir>/<recording>/``.
 
@@ -190,6 +191,9 @@ def run_replay(
             each recording once); computed from the files otherwise.
         tracker_progress: Called as ``tracker_progress({tracker: steps_done}, frames_expected)``
             after each frame (a tracker's worker may be a few frames ahead of the others).
+        recorded: Steps already computed per tracker (a closed-loop simulation's), scored
+            instead of running that tracker; a frame without its step raises
+            ``StepsMismatchError``.
 
     Raises:
         ReplayError: Bad input (recording, config, tracker name), also from a worker.
@@ -220,16 +224,18 @@ def run_replay(
                               f"{meta.duration_s:.1f} s recorded: nothing to replay", path=path)
         sources: dict[str, StepSource] = {}
         stack.callback(_stop_all, sources)
-        if isolate:  # started first: their start-up overlaps the hashing below
-            ctx = mp.get_context("spawn")
-            for name in names:
+        kept = dict(recorded or {})
+        ctx = mp.get_context("spawn") if isolate else None
+        for name in names:  # workers started first: their start-up overlaps the hashing below
+            if name in kept:
+                sources[name] = RecordedSteps(name, kept[name])
+            elif ctx is not None:
                 job = Job(str(path), name, modules[name], cfg.frames, cfg.tracker(name),
                           start_s, end_s, cfg.seed)
                 worker = WorkerSteps(ctx, job)
                 sources[name] = worker
                 worker.start()
-        else:
-            for name in names:
+            else:
                 sources[name] = LocalSteps(name, modules[name], meta.rig, cfg.tracker(name),
                                            cfg.seed)
         sha256 = recording_sha256 or sha256_of()

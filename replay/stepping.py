@@ -18,6 +18,7 @@ import inspect
 import logging
 import queue as queue_mod
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -144,6 +145,35 @@ class LocalSteps:
         self.received += 1
         step = inspect_step(self.tracker, frame, self.tracker.step(frame), self.rig, self.config)
         return _check_step(self.name, frame, step)
+
+    def finish(self) -> None:
+        return None
+
+    def stop(self) -> None:
+        return None
+
+
+class StepsMismatchError(ReplayError):
+    """Recorded steps that do not belong to the frames being replayed."""
+
+
+class RecordedSteps:
+    """Steps computed before, by the same tracker on the same frames: a closed-loop simulation
+    keeps the steps that drove its robot (replay.sim.record.ClosedLoop), so scoring them saves
+    running the tracker again. A frame without its step raises :class:`StepsMismatchError`."""
+
+    def __init__(self, name: str, steps: Sequence[TrackStep]) -> None:
+        self.name = name
+        self.steps = {s.frame: s for s in steps}
+        self.received = 0
+
+    def step_for(self, frame: Frame) -> TrackStep:
+        step = self.steps.get(frame.index)
+        if step is None or step.stamp_ns != frame.stamp_ns:
+            raise StepsMismatchError(f"tracker {self.name}: no recorded step for frame "
+                                     f"{frame.index} (stamp {frame.stamp_ns})")
+        self.received += 1
+        return step
 
     def finish(self) -> None:
         return None

@@ -91,11 +91,15 @@ class MessageFactory:
     ) -> Any:
         r = np.asarray(ranges, dtype=np.float32)
         inten = np.asarray([] if intensities is None else intensities, dtype=np.float32)
+
+        def f32(v: float) -> float:  # the message's float32 fields, as a reader gets them back
+            return float(np.float32(v))
+
         return self._t["sensor_msgs/msg/LaserScan"](
-            header=self.header(stamp_ns, frame_id), angle_min=float(angle_min),
-            angle_max=float(angle_min + angle_increment * max(r.size - 1, 0)),
-            angle_increment=float(angle_increment), time_increment=float(time_increment),
-            scan_time=float(scan_time), range_min=float(range_min), range_max=float(range_max),
+            header=self.header(stamp_ns, frame_id), angle_min=f32(angle_min),
+            angle_max=f32(angle_min + angle_increment * max(r.size - 1, 0)),
+            angle_increment=f32(angle_increment), time_increment=f32(time_increment),
+            scan_time=f32(scan_time), range_min=f32(range_min), range_max=f32(range_max),
             ranges=r, intensities=inten,
         )
 

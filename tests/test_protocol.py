@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
+import shutil
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from replay.batch import call_in_fresh_process
 from replay.cli import app
 from replay.config import ReplayConfig
 from replay.errors import ConfigError
@@ -22,6 +25,7 @@ from replay.protocol import (
     parse_column,
     protocol_status,
     sim_jobs,
+    steps_file,
 )
 from replay.trackers import names
 
@@ -159,26 +163,53 @@ def test_open_loop_protocol_reports_resumes_and_guards_its_folder(tmp_path: Path
         other.output
 
 
+def _replayed_table(recording: str, tracker: str, out: str) -> pd.DataFrame:
+    """The tracker run again over a recording, in this (fresh) process."""
+    from replay.runner import run_replay
+
+    result = run_replay(recording, [tracker], ReplayConfig(), out_dir=Path(out), isolate=False)
+    return pd.read_parquet(result.tables[tracker])
+
+
 def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path) -> None:
     out = tmp_path / "closed"
     args = ["protocol", "--closed-loop", "--runs", "1", "--duration-s", "2", "--workers", "2",
-            "--out", str(out), "-t", "mil", "--renderer", "tiny"]
+            "--out", str(out), "-t", "mil", "-t", "fusion", "--renderer", "tiny"]
     first = CliRunner().invoke(app, args)
     assert first.exit_code == 0, first.output
-    made = sorted(p.name for p in (out / "recordings" / "mil").iterdir() if p.is_dir())
-    assert made == NAMES
+    for col in ("mil", "fusion"):
+        made = sorted(p.name for p in (out / "recordings" / col).iterdir() if p.is_dir())
+        assert made == NAMES
     jobs = sim_jobs(out, loop=Loop.CLOSED, columns=[Column("mil", "mil")], runs=1, seed=0,
                     cfg=ReplayConfig())
     assert {j.scenario.robot.follow for j in jobs} == {"mil"}  # mil drove, not the oracle
-    assert protocol_status(out).recordings_done == 4
+    assert protocol_status(out).recordings_done == 8
     text = (out / "protocol.md").read_text()
     assert "(simulated, closed loop)" in text
     assert (out / "report" / "table1.md").read_text() == text
     assert "drove the robot" in text
     df = pd.read_parquet(out / "results.parquet")
-    assert list(df["tracker"]) == ["mil"] * 4
+    assert sorted(df["tracker"]) == ["fusion"] * 4 + ["mil"] * 4
     assert set(df["loop"]) == {"closed"}
-    assert df["recording_path"].map(lambda p: Path(p).parent.name == "mil").all()
+    assert (df["recording_path"].map(lambda p: Path(p).parent.name) == df["tracker"]).all()
+    # the steps that drove the robot are scored, and they are what a replay computes
+    assert set(df["steps"]) == {"recorded"}
+    for _, row in df[df["recording"].str.contains("v0.9")].iterrows():
+        table = out / row["unit_dir"] / json.loads(row["tables"])[row["tracker"]]
+        again = call_in_fresh_process(_replayed_table, row["recording_path"], row["tracker"],
+                                      str(tmp_path / "again" / row["tracker"]))
+        pd.testing.assert_frame_equal(pd.read_parquet(table), again)
+    # steps that miss a frame are not scored: the unit runs its tracker instead
+    row = df.iloc[0]
+    kept = steps_file(Path(row["recording_path"]))
+    data = pickle.loads(kept.read_bytes())
+    kept.write_bytes(pickle.dumps({**data, "steps": data["steps"][:-1]}))
+    shutil.rmtree(out / row["unit_dir"])
+    rerun = CliRunner().invoke(app, args)
+    assert rerun.exit_code == 0, rerun.output
+    redone = pd.read_parquet(out / "results.parquet").set_index("unit_dir")
+    assert redone.loc[row["unit_dir"], "steps"] == "replayed"
+    assert (redone["steps"] == "recorded").sum() == 7
     assert all(math.isfinite(v) for v in df["robot_m"])
     marks = _markers(out)
     again = CliRunner().invoke(app, args)

@@ -13,6 +13,7 @@ scan stamp; odom frame). Odometry is perfect: odom is the world frame.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from replay.decode import laser_scan
 from replay.errors import ScenarioError
 from replay.rig import BODY_FROM_OPTICAL, Rig, Transform, load_profile
 from replay.scenario_meta import SCENARIO_TOPIC, encode_scenario_meta
@@ -30,7 +32,8 @@ from replay.sim.person import SimPerson
 from replay.sim.scenario import ImageEncoding, Scenario, scenario_meta, vary_scenario
 from replay.sim.sensors import CameraSensor, LaserModel, base_in_odom
 from replay.sim.world import SimWorld
-from replay.types import CameraImage, Frame, Pose2D, Scan
+from replay.trackers.base import TrackStep
+from replay.types import CameraImage, Frame, Pose2D, Scan, Truth
 
 NS = 1_000_000_000
 ODOM_FRAME, BASE_FRAME = "odom", "base_footprint"
@@ -83,6 +86,8 @@ class SimResult:
     scans: int
     images: int
     renderer: str = "tiny"
+    #: The closed-loop tracker's inspected steps, when asked for (``keep_steps``).
+    steps: tuple[TrackStep, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,9 +119,16 @@ class ClosedLoop:
     recording with the same tracker gives the same estimates. OpenCV's TrackerMIL draws from a
     process-wide random state (DESIGN 6), so a closed-loop recording is reproducible when it is
     made in a fresh process.
+
+    Its frames carry the stamps the recording gives them (``start_ns`` on, log time after
+    ``delay_ns``): a tracker that turns stamps into seconds then rounds them as a replay does.
+    With ``keep_steps`` every step is kept, inspected against the truth the way the runner
+    inspects it (replay.inspection): the steps a replay of the recording computes, so a
+    closed-loop protocol scores them instead of running the tracker a second time.
     """
 
-    def __init__(self, name: str, rig: Rig, live: LiveTrack, config: Any = None) -> None:
+    def __init__(self, name: str, rig: Rig, live: LiveTrack, config: Any = None, *,
+                 keep_steps: bool = False, start_ns: int = 0, delay_ns: int = 0) -> None:
         from replay.config import ReplayConfig
         from replay.trackers import create, names
 
@@ -124,10 +136,13 @@ class ClosedLoop:
             raise ScenarioError(f"robot.follow: {name!r} is not oracle or a tracker "
                                 f"({', '.join(names())})")
         self.tracker = create(name)
-        self.tracker.reset(rig, ReplayConfig().tracker(name) if config is None else config)
+        self.config = ReplayConfig().tracker(name) if config is None else config
+        self.tracker.reset(rig, self.config)
         self.rig, self.live = rig, live
         self.image: CameraImage | None = None
         self.index = 0
+        self.keep_steps, self.start_ns, self.delay_ns = keep_steps, start_ns, delay_ns
+        self.steps: list[TrackStep] = []
 
     def see_image(self, stamp_ns: int, frame_id: str, data: bytes, encoding: str,
                   bgr: np.ndarray) -> None:
@@ -139,19 +154,29 @@ class ClosedLoop:
         else:
             def decode() -> np.ndarray:
                 return bgr
-        self.image = CameraImage(stamp_ns, frame_id, encoding, data, decode)
+        self.image = CameraImage(self.start_ns + stamp_ns, frame_id, encoding, data, decode)
 
-    def see_scan(self, stamp_ns: int, scan: Scan, pose: Pose2D) -> None:
+    def see_scan(self, scan: Scan, t_s: float, pose: Pose2D,
+                 truth_xy: tuple[float, float] | None = None) -> None:
+        """``scan`` as decoded from its message, at ``t_s`` from the start of the simulation."""
+        at = scan.stamp_ns
         image = self.image
-        if image is not None and abs(image.stamp_ns - stamp_ns) > 50_000_000:
+        if image is not None and abs(image.stamp_ns - at) > 50_000_000:
             image = None
-        step = self.tracker.step(Frame(self.index, stamp_ns, stamp_ns, scan, image, pose, None))
+        frame = Frame(self.index, at, at + self.delay_ns, scan, image, pose, None)
+        step = self.tracker.step(frame)
+        if self.keep_steps:
+            from replay.inspection import inspect_step
+
+            seen = dataclasses.replace(frame, truth=Truth(truth_xy))
+            step = inspect_step(self.tracker, seen, step, self.rig, self.config)
+            self.steps.append(step)
         self.index += 1
         xy = None
         if step.state == "tracking" and step.target_xy_m is not None:
             base = self.rig.laser_to_base(np.array([step.target_xy_m]))[:, :2]
             xy = tuple(float(v) for v in pose.to_odom(base)[0])
-        self.live.see(stamp_ns / NS, xy)  # type: ignore[arg-type]
+        self.live.see(t_s, xy)  # type: ignore[arg-type]
 
 
 class Simulation:
@@ -203,10 +228,14 @@ class Simulation:
     def base_pose(self, t_s: float) -> Transform:
         return base_in_odom(*self.plan.robot.pose(t_s))
 
-    def closed_loop(self) -> ClosedLoop | None:
+    def closed_loop(self, keep_steps: bool = False, rig: Rig | None = None) -> ClosedLoop | None:
+        """The tracker driving the robot, if one does; ``rig``: the rig it is given (default
+        the scenario's profile)."""
         if isinstance(self.plan.robot, LiveTrack):
-            return ClosedLoop(self.sc.robot.follow, self.rig, self.plan.robot,
-                              self.follow_config)
+            return ClosedLoop(self.sc.robot.follow, rig or self.rig, self.plan.robot,
+                              self.follow_config, keep_steps=keep_steps,
+                              start_ns=self.sc.start_ns,
+                              delay_ns=round(self.sc.log_delay_ms * 1e6))
         return None
 
     def scan(self, t_s: float, rng: np.random.Generator) -> np.ndarray:
@@ -230,17 +259,31 @@ def events(sc: Scenario, duration_s: float) -> Iterator[tuple[int, int]]:
     return iter(sorted(out))
 
 
+def _rig_as_read(static: Any, info: Any, rig: Rig) -> Rig:
+    """The rig a replay of the recording reads from its tf_static and camera_info messages
+    (rounded as the messages round it), so a closed-loop tracker computes what a replay does."""
+    from replay.config import FramesConfig
+    from replay.decode import camera_info, tf_message
+    from replay.frames import build_rig
+
+    return build_rig(FramesConfig(), static_edges=tf_message(static),
+                     camera=None if info is None else camera_info(info),
+                     laser_frame=rig.laser_frame,
+                     camera_frame=rig.camera_frame if info is not None else None)
+
+
 def output_path(sc: Scenario, out_dir: Path) -> Path:
     return Path(out_dir) / (f"{sc.name}.bag" if sc.format.value == "ros1" else sc.name)
 
 
 def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
              progress: Progress | None = None, renderer: str = "auto",
-             follow_config: Any = None) -> SimResult:
+             follow_config: Any = None, keep_steps: bool = False) -> SimResult:
     """Simulate ``sc`` and write ``out_dir/<name>`` (a ROS 2 bag folder, or ``<name>.bag``).
 
     ``renderer``: auto, gl, egl or tiny (replay.sim.render); the one used is named in a ROS 2 bag's
     ``custom_data`` (``replay.renderer``). ``follow_config``: the closed-loop tracker's config.
+    ``keep_steps``: return the closed-loop tracker's inspected steps (:class:`ClosedLoop`).
     """
     import cv2
 
@@ -268,15 +311,19 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
             w.add_topic(cam.image_topic, "sensor_msgs/msg/CompressedImage" if jpeg
                         else "sensor_msgs/msg/Image")
             w.add_topic(cam.info_topic, "sensor_msgs/msg/CameraInfo")
-        w.write(TF_STATIC, start_ns + delay_ns, m.tf([
+        static = m.tf([
             (start_ns, parent, child, tf.translation.tolist(), quat_from_matrix(tf.rotation))
-            for parent, child, tf in static_transforms(rig)]))
+            for parent, child, tf in static_transforms(rig)])
+        w.write(TF_STATIC, start_ns + delay_ns, static)
         if sc.group:  # what the recording is, for scoring by group (replay.scenario_meta)
             w.add_topic(SCENARIO_TOPIC, "std_msgs/msg/String")
             w.write(SCENARIO_TOPIC, delay_ns, m.store.types["std_msgs/msg/String"](
                 data=encode_scenario_meta(scenario_meta(sc, sim.sc))))
         lz = sim.laser
-        loop = sim.closed_loop()
+        loop = sim.closed_loop(keep_steps, rig=_rig_as_read(
+            static, m.camera_info(start_ns, rig.camera_frame, width=rig.camera.width,
+                                  height=rig.camera.height, K=rig.camera.K.reshape(9).tolist(),
+                                  D=rig.camera.D.tolist()) if cam.enabled else None, rig))
         for rel, kind in events(sc, sim.duration_s):
             t = rel / NS
             stamp = start_ns + rel
@@ -291,21 +338,19 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
             elif kind == SCAN:
                 ranges = sim.scan(t, rng)
                 (gx, gy, gh), others = sim.pose_people(t)
-                w.write(sc.laser.topic, log, m.laser_scan(
+                scan_msg = m.laser_scan(
                     stamp, rig.laser_frame, angle_min=lz.angle_min,
                     angle_increment=lz.angle_increment, range_min=sc.laser.range_min_m,
                     range_max=sc.laser.range_max_m, ranges=ranges,
-                    scan_time=1.0 / sc.laser.rate_hz))
+                    scan_time=1.0 / sc.laser.rate_hz)
+                w.write(sc.laser.topic, log, scan_msg)
                 w.write(TRUTH_TARGET, log, m.pose_stamped(stamp, ODOM_FRAME, x=gx, y=gy, yaw=gh))
                 w.write(TRUTH_OTHERS, log, m.pose_array(
                     stamp, ODOM_FRAME, [(ox, oy, 0.0, oh) for ox, oy, oh in others]))
                 scans += 1
-                if loop is not None:
-                    valid = np.where(np.isfinite(ranges), ranges, np.nan)
-                    loop.see_scan(rel, Scan(
-                        rel, rig.laser_frame, lz.angle_min, lz.angle_increment,
-                        sc.laser.range_min_m, sc.laser.range_max_m, valid),
-                        Pose2D(*sim.plan.robot.pose(t)))
+                if loop is not None:  # the scan as a replay decodes it (float32 ranges)
+                    loop.see_scan(laser_scan(scan_msg), t, Pose2D(*sim.plan.robot.pose(t)),
+                                  (gx, gy))
                 if progress is not None:
                     progress(t, sim.duration_s)
             else:
@@ -325,4 +370,5 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                 if loop is not None:
                     loop.see_image(rel, rig.camera_frame, data, encoding, bgr)
                 images += 1
-    return SimResult(path, sc.name, sim.duration_s, scans, images, drawn.value)
+    return SimResult(path, sc.name, sim.duration_s, scans, images, drawn.value,
+                     tuple(loop.steps) if loop is not None else ())
