@@ -8,10 +8,10 @@ reacquire_theta, max_coast_s and leg_merge_m are the best trial of ``benchmarks/
 other fields keep the physical values given in their comments.
 
 The leg-classifier, pairing, hold, spawn and camera-veto fields (``use_leg_classifier`` ..
-``camera_veto``) were added by hand, not swept: their values are physical (leg spread, walking
-speed) or the swept lambda_7, and they were checked on seed 0 of the hard suite (16 s) only,
-then measured once on the seed-1 holdout (``benchmarks/fusion_sweep/hard_suite.md`` has the
-figures and the commands).
+``camera_veto``, ``pair_by_tracks``, ``radial_lateral_m``) were added by hand, not swept: their
+values are physical (leg spread, walking speed) or the swept lambda_7, and they were checked on
+seed 0 of the hard suite (16 s) only, then measured once on the seed-1 holdout
+(``benchmarks/fusion_sweep/hard_suite.md`` has the figures and the commands).
 """
 
 from __future__ import annotations
@@ -137,6 +137,14 @@ class FusionConfig:
     walking_speed_mps: float = 0.3
     #: ... two clusters more than this (m) apart across its heading are not both its legs.
     leg_lateral_m: float = 0.35
+    #: Every other person track pairs its own legs by its prediction and heading, as the target
+    #: does, before the clusters left are paired nearest first ...
+    pair_by_tracks: bool = True
+    #: ... where no heading is known (the start, a person not tracked yet), two clusters
+    #: farther apart than this (m) across their bearing from the laser are not one person's
+    #: legs: people side by side, walking away from or towards the robot, are not paired leg
+    #: with leg across them (inf: no such rule). The value is ``leg_lateral_m``'s.
+    radial_lateral_m: float = 0.35
     #: Chi-square probability of the gate that associates a cluster with a person track.
     track_gate_p: float = 0.99
     #: A person track unseen for this long (s) is dropped.
@@ -199,7 +207,8 @@ class FusionConfig:
         _check(self.reacquire_theta > 0 and -1 <= self.reacquire_corr <= 1, "bad reacquire")
         _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
         _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
-        _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0, "bad walking/lateral")
+        _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0 and self.radial_lateral_m > 0,
+               "bad walking/lateral")
         _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,
                    self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
         _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")

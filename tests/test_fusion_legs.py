@@ -82,6 +82,38 @@ def test_legs_apart_across_the_heading_are_not_one_person() -> None:
     np.testing.assert_allclose(d.xy[1:], [[2.3, 0.2]], atol=1e-9)
 
 
+def test_people_side_by_side_are_not_paired_leg_with_leg_across_them() -> None:
+    # two people 0.55 m apart walking away from the laser, mid-stride: each one's legs are
+    # 0.62-0.65 m apart along x, the two rear legs 0.53 m and the two front legs 0.52 m apart
+    # across y; nearest pairs first pairs rear with rear and front with front
+    cents = np.array([[0.88, -0.49], [1.49, -0.58], [1.49, -0.06], [0.85, 0.04]])
+    ones, legs_ = np.ones(4), np.ones(4, dtype=bool)
+    crossed = pair_clusters(cents, ones, legs_, 0.675)
+    np.testing.assert_allclose(sorted(crossed.xy.tolist()), [[0.865, -0.225], [1.49, -0.32]],
+                               atol=1e-9)
+    # across their bearing (about x) the rear pair is 0.53 m apart (> 0.35): not one person;
+    # each person's own legs are 0.09-0.10 m apart across it, so they pair
+    d = pair_clusters(cents, ones, legs_, 0.675, radial_lateral_m=0.35)
+    np.testing.assert_allclose(sorted(d.xy.tolist()), [[1.17, -0.01], [1.185, -0.535]],
+                               atol=1e-9)
+
+
+def test_a_tracked_person_pairs_its_legs_by_its_own_heading() -> None:
+    # a person crossing in front at (2, 0), walking along +y: its legs are 0.6 m apart across
+    # the bearing (x), so the bearing rule alone splits them into two detections ...
+    cents = np.array([[2.0, 0.3], [2.0, -0.3]])
+    ones, legs_ = np.ones(2), np.ones(2, dtype=bool)
+    split = pair_clusters(cents, ones, legs_, 0.675, radial_lateral_m=0.35)
+    np.testing.assert_allclose(split.xy, cents)
+    # ... while its track, predicted at (2, 0.05) and walking along +y, pairs them: the pair's
+    # mean (2, 0) is 0.05 m away, d^2 = 0.05^2 / 0.2^2 = 0.0625, against 0.25^2 / 0.04 = 1.5625
+    # for the nearer single leg; across its heading the legs are 0 m apart
+    track = (np.array([2.0, 0.05]), np.eye(2) / 0.04, 9.21, np.array([0.0, 1.0]))
+    d = pair_clusters(cents, ones, legs_, 0.675, radial_lateral_m=0.35, others=[track])
+    np.testing.assert_allclose(d.xy, [[2.0, 0.0]], atol=1e-12)
+    assert d.target == -1  # no target prior: the first detection is the track's, not a target
+
+
 def test_rho_is_not_asked_of_the_target_s_own_leg_detection(rig: Rig) -> None:
     # theta = 0.5: no laser patch ever passes; the gate and the leg classifier keep it
     frames = crowd_frames(Crowd(n_frames=20), rig)

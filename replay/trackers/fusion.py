@@ -77,7 +77,15 @@ from replay.trackers.clusters import nearest_object
 from replay.trackers.features import PatchFeatures, patch_features, rho_terms, sunflower_offsets
 from replay.trackers.kalman import CvState, chi2_2dof
 from replay.trackers.leg_forest import LegForest
-from replay.trackers.people import Detections, Track, assign, leg_clusters, nearest, pair_clusters
+from replay.trackers.people import (
+    Detections,
+    Prior,
+    Track,
+    assign,
+    leg_clusters,
+    nearest,
+    pair_clusters,
+)
 from replay.types import FloatArray, Frame, ImageArray, Pose2D, Scan
 
 IntArray = npt.NDArray[np.int64]
@@ -246,15 +254,31 @@ class FusionTracker:
             min_points=cfg.init.cluster_min_returns, max_width_m=cfg.person_max_width_m,
             forest=self._forest, p_leg_min=cfg.p_leg_min)
         pr, heading = None, None
+        others: list[Prior] = []
         if prior:
             g = self._gate()
             pr = (np.asarray(g.center_xy_m), np.linalg.inv(np.asarray(g.cov)), g.chi2)
-            v = self._rotation().T @ self._target.velocity
-            speed = float(np.hypot(*v))
-            if speed >= cfg.walking_speed_mps:
-                heading = v / speed
+            heading = self._heading(self._target)
+            if cfg.pair_by_tracks:
+                others = [self._prior(t.state) for t in self._others]
         return pair_clusters(cents, sizes, leg, cfg.leg_merge_m, pr, legs_only=self._legs,
-                             heading=heading, lateral_m=cfg.leg_lateral_m)
+                             heading=heading, lateral_m=cfg.leg_lateral_m,
+                             radial_lateral_m=cfg.radial_lateral_m, others=others)
+
+    def _heading(self, state: CvState) -> FloatArray | None:
+        """The direction a person track walks in (laser frame, unit), or None below
+        ``walking_speed_mps``."""
+        v = self._rotation().T @ state.velocity
+        speed = float(np.hypot(*v))
+        return v / speed if speed >= self._cfg.walking_speed_mps else None
+
+    def _prior(self, state: CvState) -> Prior:
+        """A person track's prediction for pairing its legs (laser frame)."""
+        rot = self._rotation()
+        cov = rot.T @ state.innovation_cov(self._cfg.meas_std_m) @ rot
+        s_inv = np.asarray(np.linalg.inv(cov), dtype=np.float64)
+        return (np.asarray(self._laser(state.position)[0], dtype=np.float64), s_inv,
+                self._track_chi2, self._heading(state))
 
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg

@@ -7,6 +7,7 @@ Everything here is in one 2D world frame (odom, or the laser frame without odome
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,8 @@ from replay.trackers.kalman import CvState
 from replay.trackers.leg_features import cluster_legs, scan_features
 from replay.trackers.leg_forest import LegForest
 from replay.types import FloatArray, Scan
+
+IntArray = npt.NDArray[np.int64]
 
 #: Cost of a forbidden pair in the assignment (outside the gate); never chosen over a real one.
 FORBIDDEN = 1e9
@@ -85,10 +88,43 @@ def _pair_mean(cents: FloatArray, sizes: FloatArray, members: list[int]) -> Floa
                       dtype=np.float64)
 
 
+#: A person's prediction for pairing: (xy, S^-1, gate chi2, heading or None), laser frame.
+Prior = tuple[FloatArray, FloatArray, float, "FloatArray | None"]
+
+
+def _claim(cents: FloatArray, sizes: FloatArray, free: npt.NDArray[np.bool_], ii: IntArray,
+           jj: IntArray, prior: Prior, lateral_m: float) -> list[int] | None:
+    """Of the free single clusters and free pairs ``(ii, jj)``, the one whose mean is nearest
+    the prediction (Mahalanobis, inside the gate; ties: singles first, then pair order); with a
+    heading, a pair more than ``lateral_m`` apart across it is no option."""
+    xy, s_inv, gate, heading = prior
+    if heading is not None and len(ii):
+        sep = cents[ii] - cents[jj]
+        keep = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0]) <= lateral_m
+        ii, jj = ii[keep], jj[keep]
+    both = free[ii] & free[jj]
+    ii, jj = ii[both], jj[both]
+    singles = np.flatnonzero(free)
+    if len(singles) + len(ii) == 0:
+        return None
+    w_i, w_j = sizes[ii], sizes[jj]
+    means = np.vstack([cents[singles], (cents[ii] * w_i[:, None] + cents[jj] * w_j[:, None])
+                       / (w_i + w_j)[:, None]])
+    r = means - xy
+    d2 = ((r @ s_inv) * r).sum(axis=1)  # r @ S^-1 @ r per option
+    inside = np.flatnonzero(d2 <= gate)
+    if not len(inside):
+        return None
+    k = int(inside[np.argmin(d2[inside])])
+    return [int(singles[k])] if k < len(singles) else [int(ii[k - len(singles)]),
+                                                        int(jj[k - len(singles)])]
+
+
 def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool_],
                   merge_m: float, prior: tuple[FloatArray, FloatArray, float] | None = None,
                   legs_only: bool = False, heading: FloatArray | None = None,
-                  lateral_m: float = math.inf) -> Detections:
+                  lateral_m: float = math.inf, radial_lateral_m: float = math.inf,
+                  others: Sequence[Prior] = ()) -> Detections:
     """Clusters (centroids ``cents``, point counts ``sizes``, leg flags ``leg``) paired into
     people.
 
@@ -98,9 +134,13 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
     distance to the prediction (inside the gate) is the target's detection; with ``legs_only``
     only leg clusters qualify there, and with a ``heading`` (a unit vector, the target's
     direction of walking) a pair whose legs are more than ``lateral_m`` apart across it is not
-    one person (legs part along the way one walks). The other clusters are paired nearest
-    pairs first, each cluster at most once, and a pair is a leg detection when either cluster
-    is a leg.
+    one person (legs part along the way one walks). Each of ``others`` (the other person
+    tracks' predictions, with their own headings) then pairs its legs the same way from the
+    clusters left. The rest are paired nearest pairs first, each cluster at most once, and a
+    pair is a leg detection when either cluster is a leg; there no heading is known (a new
+    person, the start), so a pair whose legs are more than ``radial_lateral_m`` apart across the
+    pair's own bearing from the sensor is not one person: two people walking side by side,
+    away from or towards the sensor, are not paired leg with leg across them.
     """
     n = len(cents)
     used = np.zeros(n, dtype=bool)
@@ -110,27 +150,23 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
     d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1)) if n else \
         np.zeros((0, 0))
     near_i, near_j = np.nonzero(np.triu(d < merge_m, 1))  # every pair nearer than merge_m
-    if prior is not None and n:
-        xy, s_inv, gate = prior
-        ok = leg if legs_only else np.ones(n, dtype=bool)
-        options = [[i] for i in range(n) if ok[i]]
-        ii, jj = near_i, near_j
-        if heading is not None:
-            sep = cents[ii] - cents[jj]
-            across = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0])
-            ii, jj = ii[across <= lateral_m], jj[across <= lateral_m]
-        options += [[int(i), int(j)] for i, j in zip(ii, jj, strict=True) if ok[i] and ok[j]]
-        best, best_d2 = None, math.inf
-        for m in options:
-            r = _pair_mean(cents, sizes, m) - xy
-            d2 = float(r @ s_inv @ r)
-            if d2 <= gate and (best is None or d2 < best_d2):  # ties: the first option
-                best, best_d2 = m, d2
-        if best is not None:
-            used[best] = True
-            target = 0
-            out.append(_pair_mean(cents, sizes, best))
-            out_leg.append(bool(leg[best].any()))
+    ok = leg if legs_only else np.ones(n, dtype=bool)
+    claims = [] if prior is None else [(*prior, heading)]
+    for c, p in enumerate([*claims, *others]):
+        best = _claim(cents, sizes, ok & ~used, near_i, near_j, p, lateral_m) if n else None
+        if best is None:
+            continue
+        if c == 0 and claims:
+            target = len(out)
+        used[best] = True
+        out.append(_pair_mean(cents, sizes, best))
+        out_leg.append(bool(leg[best].any()))
+    if math.isfinite(radial_lateral_m) and len(near_i):
+        mid = (cents[near_i] + cents[near_j]) / 2.0
+        ray = mid / np.maximum(np.hypot(*mid.T), 1e-9)[:, None]
+        sep = cents[near_i] - cents[near_j]
+        keep = np.abs(sep[:, 0] * ray[:, 1] - sep[:, 1] * ray[:, 0]) <= radial_lateral_m
+        near_i, near_j = near_i[keep], near_j[keep]
     mate = np.full(n, -1)
     for k in np.argsort(d[near_i, near_j], kind="stable"):  # nearest pairs first, each leg once
         i, j = near_i[k], near_j[k]
