@@ -174,8 +174,27 @@ def replay_all(recordings: list[Path], specs: list[Spec], out: Path,
         for s in group:
             df = done.results[done.results["tracker"] == s.tracker].copy()
             df["label"] = s.label
+            df["clear_mot_id_switches"] = id_switches(df, out / "replay" / key)
             frames.append(df)
     return pd.concat(frames, ignore_index=True), computed, wall
+
+
+def id_switches(df: Any, root: Path) -> list[float]:
+    """CLEAR MOT identity switches (py-motmetrics, over every person track and truth) per
+    results row, from its unit's summary.json (cached units included); NaN where a unit's
+    summary has none."""
+    import json
+
+    out = []
+    for unit_dir, tables, tracker in zip(df["unit_dir"], df["tables"], df["tracker"],
+                                         strict=True):
+        table = root / unit_dir / json.loads(tables)[tracker]
+        try:
+            summary = json.loads((table.parent / "summary.json").read_text())
+            out.append(float(summary["trackers"][tracker]["clear_mot"]["id_switches"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            out.append(math.nan)
+    return out
 
 
 # --------------------------------------------------------------------------- table
@@ -197,7 +216,8 @@ def summarise(rows: Any) -> dict[str, float]:
         out[key] = 100.0 * float((v[ok] * w[ok]).sum() / w[ok].sum()) if w[ok].sum() else math.nan
     out["mu"] = mu_of(rows.to_dict("records"))
     col = _id_switch_column(rows)
-    out["id_switches"] = float(rows[col].fillna(0).sum()) if col else math.nan
+    # a run whose summary has no CLEAR MOT makes the group's count unknown, not smaller
+    out["id_switches"] = float(rows[col].sum(skipna=False)) if col else math.nan
     out["runs"] = float(len(rows))
     return out
 

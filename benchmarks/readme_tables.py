@@ -33,6 +33,7 @@ import argparse
 import difflib
 import functools
 import json
+import math
 import multiprocessing as mp
 import re
 import sys
@@ -229,6 +230,11 @@ def _suite_table(work: Path, name: str) -> str:
             cells.append(f"{r['correct']:.0f} / {r['false_positive']:.0f} / {r['lost']:.0f}, "
                          f"{r['mu']:.2f}")
         lines.append("| " + " | ".join(cells) + " |")
+    cells = ["identity switches (CLEAR MOT, all)", str(df["recording"].nunique())]
+    for s in specs:
+        n = hs.summarise(df[df["label"] == s.label])["id_switches"]
+        cells.append("-" if math.isnan(n) else f"{n:.0f}")
+    lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
