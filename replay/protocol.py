@@ -44,7 +44,6 @@ import enum
 import hashlib
 import json
 import logging
-import os
 import pickle
 import shutil
 import time
@@ -241,8 +240,7 @@ def simulate_one(scenario: Any, out_dir: Path, duration_s: float | None, fingerp
     """
     from replay.sim.record import simulate
 
-    # llvmpipe would start a thread per core; a worker is one core (replay.batch.single_threaded)
-    os.environ.setdefault("LP_NUM_THREADS", "1")
+    # one thread for llvmpipe too: every executor starts its workers with pin_threads()
     cpu0, wall0 = time.process_time(), time.perf_counter()
     closed = follow_config is not None
     try:

@@ -224,7 +224,7 @@ def run_replay(
                               f"{meta.duration_s:.1f} s recorded: nothing to replay", path=path)
         sources: dict[str, StepSource] = {}
         stack.callback(_stop_all, sources)
-        kept = dict(recorded or {})
+        kept = recorded or {}
         ctx = mp.get_context("spawn") if isolate else None
         for name in names:  # workers started first: their start-up overlaps the hashing below
             if name in kept:

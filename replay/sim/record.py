@@ -120,15 +120,15 @@ class ClosedLoop:
     process-wide random state (DESIGN 6), so a closed-loop recording is reproducible when it is
     made in a fresh process.
 
-    Its frames carry the stamps the recording gives them (``start_ns`` on, log time after
-    ``delay_ns``): a tracker that turns stamps into seconds then rounds them as a replay does.
+    Its frames carry the stamps the recording gives them (log time after ``delay_ns``): a
+    tracker that turns stamps into seconds then rounds them as a replay does.
     With ``keep_steps`` every step is kept, inspected against the truth the way the runner
     inspects it (replay.inspection): the steps a replay of the recording computes, so a
     closed-loop protocol scores them instead of running the tracker a second time.
     """
 
     def __init__(self, name: str, rig: Rig, live: LiveTrack, config: Any = None, *,
-                 keep_steps: bool = False, start_ns: int = 0, delay_ns: int = 0) -> None:
+                 keep_steps: bool = False, delay_ns: int = 0) -> None:
         from replay.config import ReplayConfig
         from replay.trackers import create, names
 
@@ -141,7 +141,7 @@ class ClosedLoop:
         self.rig, self.live = rig, live
         self.image: CameraImage | None = None
         self.index = 0
-        self.keep_steps, self.start_ns, self.delay_ns = keep_steps, start_ns, delay_ns
+        self.keep_steps, self.delay_ns = keep_steps, delay_ns
         self.steps: list[TrackStep] = []
 
     def see_image(self, stamp_ns: int, frame_id: str, data: bytes, encoding: str,
@@ -154,7 +154,7 @@ class ClosedLoop:
         else:
             def decode() -> np.ndarray:
                 return bgr
-        self.image = CameraImage(self.start_ns + stamp_ns, frame_id, encoding, data, decode)
+        self.image = CameraImage(stamp_ns, frame_id, encoding, data, decode)
 
     def see_scan(self, scan: Scan, t_s: float, pose: Pose2D,
                  truth_xy: tuple[float, float] | None = None) -> None:
@@ -234,7 +234,6 @@ class Simulation:
         if isinstance(self.plan.robot, LiveTrack):
             return ClosedLoop(self.sc.robot.follow, rig or self.rig, self.plan.robot,
                               self.follow_config, keep_steps=keep_steps,
-                              start_ns=self.sc.start_ns,
                               delay_ns=round(self.sc.log_delay_ms * 1e6))
         return None
 
@@ -320,10 +319,14 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
             w.write(SCENARIO_TOPIC, delay_ns, m.store.types["std_msgs/msg/String"](
                 data=encode_scenario_meta(scenario_meta(sc, sim.sc))))
         lz = sim.laser
-        loop = sim.closed_loop(keep_steps, rig=_rig_as_read(
-            static, m.camera_info(start_ns, rig.camera_frame, width=rig.camera.width,
-                                  height=rig.camera.height, K=rig.camera.K.reshape(9).tolist(),
-                                  D=rig.camera.D.tolist()) if cam.enabled else None, rig))
+
+        def camera_info(stamp_ns: int) -> Any:
+            return m.camera_info(stamp_ns, rig.camera_frame, width=rig.camera.width,
+                                 height=rig.camera.height, K=rig.camera.K.reshape(9).tolist(),
+                                 D=rig.camera.D.tolist())
+
+        loop = None if sc.robot.follow == ORACLE else sim.closed_loop(keep_steps, rig=_rig_as_read(
+            static, camera_info(start_ns) if cam.enabled else None, rig))
         for rel, kind in events(sc, sim.duration_s):
             t = rel / NS
             stamp = start_ns + rel
@@ -364,11 +367,9 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
                 else:
                     data, encoding = b"", "bgr8"
                     w.write(cam.image_topic, log, m.image(stamp, rig.camera_frame, bgr, "bgr8"))
-                w.write(cam.info_topic, log, m.camera_info(
-                    stamp, rig.camera_frame, width=rig.camera.width, height=rig.camera.height,
-                    K=rig.camera.K.reshape(9).tolist(), D=rig.camera.D.tolist()))
+                w.write(cam.info_topic, log, camera_info(stamp))
                 if loop is not None:
-                    loop.see_image(rel, rig.camera_frame, data, encoding, bgr)
+                    loop.see_image(stamp, rig.camera_frame, data, encoding, bgr)
                 images += 1
     return SimResult(path, sc.name, sim.duration_s, scans, images, drawn.value,
                      tuple(loop.steps) if loop is not None else ())

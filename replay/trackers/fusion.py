@@ -256,11 +256,10 @@ class FusionTracker:
         pr, heading = None, None
         others: list[Prior] = []
         if prior:
-            g = self._gate()
-            pr = (np.asarray(g.center_xy_m), np.linalg.inv(np.asarray(g.cov)), g.chi2)
-            heading = self._heading(self._target)
+            xy, s_inv, chi2, heading = self._prior(self._target, self._gate_chi2)
+            pr = (xy, s_inv, chi2)
             if cfg.pair_by_tracks:
-                others = [self._prior(t.state) for t in self._others]
+                others = [self._prior(t.state, self._track_chi2) for t in self._others]
         return pair_clusters(cents, sizes, leg, cfg.leg_merge_m, pr, legs_only=self._legs,
                              heading=heading, lateral_m=cfg.leg_lateral_m,
                              radial_lateral_m=cfg.radial_lateral_m, others=others)
@@ -272,13 +271,16 @@ class FusionTracker:
         speed = float(np.hypot(*v))
         return v / speed if speed >= self._cfg.walking_speed_mps else None
 
-    def _prior(self, state: CvState) -> Prior:
-        """A person track's prediction for pairing its legs (laser frame)."""
+    def _in_laser(self, state: CvState) -> tuple[FloatArray, FloatArray]:
+        """A person track's predicted position and innovation covariance, in the laser frame."""
         rot = self._rotation()
         cov = rot.T @ state.innovation_cov(self._cfg.meas_std_m) @ rot
-        s_inv = np.asarray(np.linalg.inv(cov), dtype=np.float64)
-        return (np.asarray(self._laser(state.position)[0], dtype=np.float64), s_inv,
-                self._track_chi2, self._heading(state))
+        return np.asarray(self._laser(state.position)[0], dtype=np.float64), cov
+
+    def _prior(self, state: CvState, chi2: float) -> Prior:
+        """A person track's prediction for pairing its legs (laser frame), gated at ``chi2``."""
+        xy, cov = self._in_laser(state)
+        return xy, np.asarray(np.linalg.inv(cov), dtype=np.float64), chi2, self._heading(state)
 
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg
@@ -502,9 +504,7 @@ class FusionTracker:
         return tuple(out)
 
     def _gate(self) -> Gate:
-        rot = self._rotation()
-        cov = rot.T @ self._target.innovation_cov(self._cfg.meas_std_m) @ rot
-        c = self._laser(self._target.position)[0]
+        c, cov = self._in_laser(self._target)
         return Gate((float(c[0]), float(c[1])),
                     ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
                     self._gate_chi2)
