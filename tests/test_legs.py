@@ -189,6 +189,22 @@ def test_the_init_rule_picks_the_nearest_person_in_the_sector() -> None:
     assert x <= 2.0
 
 
+def test_a_person_who_stood_in_range_and_walked_off_is_the_first_target() -> None:
+    # the closed loop's start: the robot waits for an estimate while its person, 1.9 m ahead,
+    # walks off at 0.9 m/s. legs declares a person only after pair_travel_m of walking, by
+    # which time they are past init_max_range_m (2 m); their legs were first seen at 1.9 m.
+    def scene(t: float) -> list[tuple[float, float, float]]:
+        return walking_legs(t, x0=1.9 + LASER_X, speed=0.9)
+
+    steps = run(frames_of(scene, 30))
+    first = next(s for s in steps if s.target_xy_m is not None)
+    assert first.events == (Event.INIT,)
+    assert math.hypot(*first.target_xy_m) > 2.0, "declared out of the init range"
+    # the same walk first seen beyond the range (the robot 0.3 m farther back) is never chosen
+    steps = run(frames_of(lambda t: walking_legs(t, x0=2.2 + LASER_X, speed=0.9), 30))
+    assert all(s.target_xy_m is None for s in steps)
+
+
 def test_deterministic() -> None:
     def scene(t: float) -> list[tuple[float, float, float]]:
         return TABLE + walking_legs(t, x0=0.8, y=-0.2) + walking_legs(t, x0=2.2, y=0.5)

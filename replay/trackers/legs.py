@@ -38,7 +38,9 @@ Per scan:
    it holds the evidence of earlier scans only; it is re-centred on the robot as it drives.
 8. **Target**: while there is none, the person track nearest to the laser with
    |bearing| <= ``init.init_sector_deg`` and range <= ``init.init_max_range_m`` (alg1's init
-   rule) becomes the target: state ``tracking``, event ``init`` the first time and
+   rule; for the first target also one whose legs were first seen together there, since a
+   person is declared only after walking) becomes the target: state ``tracking``, event
+   ``init`` the first time and
    ``reacquired`` after a loss. Its identity is then followed; when its person track is
    deleted the step says ``lost`` (event ``lost``), and the init rule is tried again from the
    next scan on (state ``lost`` until it finds one).
@@ -132,6 +134,9 @@ class _Person:
     legs: list[int]
     #: Odom position: the mean of its legs'.
     xy: tuple[float, float]
+    #: Laser-frame midpoint of its legs when they were first seen together (the init rule's
+    #: second chance: a person declared only after walking may have walked out of its range).
+    first_laser: tuple[float, float] = (math.nan, math.nan)
 
 
 class _Grid:
@@ -265,8 +270,10 @@ class LegsTracker:
         self._next_person = 0
         self._people: dict[int, _Person] = {}
         self._leg_person: dict[int, int] = {}
-        #: Candidate pairs of free legs: midpoint when they came together, sum of gaps, scans.
-        self._pair_start: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
+        #: Candidate pairs of free legs: midpoint when they came together (odom, and laser
+        #: frame then), sum of gaps, scans.
+        self._pair_start: dict[tuple[int, int], tuple[tuple[float, float], tuple[float, float],
+                                                      float, int]] = {}
         self._grid: _Grid | None = None
         self._last_ns: int | None = None
         self._target: int | None = None
@@ -490,7 +497,9 @@ class LegsTracker:
                 unpaired.remove(best)
                 self._leg_person[best] = pid
         # candidate pairs of free legs: a person once their midpoint has moved far enough
-        alive_pairs: dict[tuple[int, int], tuple[tuple[float, float], float, int]] = {}
+        alive_pairs: dict[tuple[int, int], tuple[tuple[float, float], tuple[float, float],
+                                                 float, int]] = {}
+        m, off = self._m4[:2, :2], self._off4[:2]
         ranked = []
         for i, a in enumerate(unpaired):
             pa = pos[a]
@@ -500,8 +509,13 @@ class LegsTracker:
                 if gap > cfg.max_pair_dist_m:
                     continue
                 mid = ((pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0)
-                start, gap_sum, n = self._pair_start.get((a, b), (mid, 0.0, 0))
-                alive_pairs[(a, b)] = (start, gap_sum + gap, n + 1)
+                first = self._pair_start.get((a, b))
+                if first is None:
+                    seen = (mid[0] * m[0, 0] + mid[1] * m[1, 0] + off[0],
+                            mid[0] * m[0, 1] + mid[1] * m[1, 1] + off[1])
+                    first = (mid, seen, 0.0, 0)
+                start, seen, gap_sum, n = first
+                alive_pairs[(a, b)] = (start, seen, gap_sum + gap, n + 1)
                 moved = dist(mid, start) >= cfg.pair_travel_m
                 ranked.append(((gap_sum + gap) / (n + 1), a, b, moved))
         self._pair_start = alive_pairs
@@ -518,7 +532,7 @@ class LegsTracker:
                 continue
             pid = self._next_person
             self._next_person += 1
-            self._people[pid] = _Person(pid, [a, b], (0.0, 0.0))
+            self._people[pid] = _Person(pid, [a, b], (0.0, 0.0), alive_pairs[(a, b)][1])
             self._leg_person[a] = self._leg_person[b] = pid
             self._pair_start.pop((a, b), None)
         for person in self._people.values():
@@ -589,12 +603,20 @@ class LegsTracker:
 
     def _choose(self, pids: list[int], xy_laser: FloatArray) -> int | None:
         """alg1's init rule over person tracks (laser-frame ``xy_laser``): the nearest in the
-        sector and range."""
+        sector and range; before the first init also one whose legs were first seen together
+        there (a person is declared only after walking ``pair_travel_m``, maybe out of the
+        range: one who stood 1.9 m away and walked off is past 2 m by then). After a loss only
+        where the person is now counts."""
         init = self._cfg.init
+        sector, reach = math.radians(init.init_sector_deg), init.init_max_range_m
+
+        def inside(x: float, y: float) -> bool:
+            return abs(math.atan2(y, x)) <= sector and math.hypot(x, y) <= reach
+
         best, best_r = None, math.inf
         for pid, (x, y) in zip(pids, xy_laser.tolist(), strict=True):
             r = math.hypot(x, y)
-            if abs(math.atan2(y, x)) <= math.radians(init.init_sector_deg) and (
-                    r <= init.init_max_range_m) and r < best_r:
+            first = not self._ever and inside(*self._people[pid].first_laser)
+            if (inside(x, y) or first) and r < best_r:
                 best, best_r = pid, r
         return best
