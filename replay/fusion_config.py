@@ -11,7 +11,10 @@ The leg-classifier, pairing, hold, spawn and camera-veto fields (``use_leg_class
 ``camera_veto``, ``pair_by_tracks``, ``radial_lateral_m``) were added by hand, not swept: their
 values are physical (leg spread, walking speed) or the swept lambda_7, and they were checked on
 seed 0 of the hard suite (16 s) only, then measured once on the seed-1 holdout
-(``benchmarks/fusion_sweep/hard_suite.md`` has the figures and the commands).
+(``benchmarks/fusion_sweep/hard_suite.md`` has the figures and the commands). So were
+``person_max_width_m`` (0.6 -> 0.75) and ``person_top_m`` (1.1 -> 0.9), checked on seed 0 of
+the hard suite and on 8 full-length paper-suite recordings (runs 0 and 1 of each speed and
+clothing), then measured on the seed-1 holdout and on runs of the paper suite not looked at.
 """
 
 from __future__ import annotations
@@ -86,8 +89,10 @@ class FusionConfig:
     person_width_m: float = 0.5
     #: Bottom of the rectangle above the floor (m): the thighs, which a low camera sees best.
     person_bottom_m: float = 0.3
-    #: Top of the rectangle (m): the hips and lower torso.
-    person_top_m: float = 1.1
+    #: Top of the rectangle (m): the thighs. A webcam at 0.4 m sees up to 0.9 m on a person
+    #: about 1 m away (1.1 m, the hips, leaves the image within 1.15 m), so C_p of a near
+    #: person is whole, and the camera can refuse a crosser near the robot.
+    person_top_m: float = 0.9
     #: C_p is at most this share of the image's width and of its height, so a near person
     #: never makes it the whole image.
     cp_max_share: float = 0.6
@@ -129,8 +134,9 @@ class FusionConfig:
     reacquire_corr: float = 0.8
 
     # --- the other people
-    #: A cluster is person-like when it spans at most this (m) ...
-    person_max_width_m: float = 0.6
+    #: A cluster is person-like when it spans at most this (m; the diagonal of its bounding
+    #: box: a long skirt seen from the side while turning spans 0.65 m) ...
+    person_max_width_m: float = 0.75
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
     leg_merge_m: float = 0.675
     #: While the target walks at least this fast (m/s) ...

@@ -24,7 +24,7 @@ histograms and the camera TrackerMIL:
   no jump) for up to ``max_coast_s``, then the target is ``lost``. Re-acquisition happens only
   inside the grown gate, with the laser features close to P and, in view, the camera histogram
   close to S.
-- **Camera.** C_p is the thighs-to-hips rectangle sized from range through the rig and capped
+- **Camera.** C_p is the thighs' rectangle sized from range through the rig and capped
   at ``cp_max_share`` of the image. When TrackerMIL refuses it at init it is shrunk towards the
   torso. S is refreshed, and the camera tracker restarted, only while the target is isolated
   and confident. lambda_6 and lambda_7 are large, so the camera can veto a candidate; a
@@ -93,7 +93,7 @@ TARGET_ID = 0
 
 
 def sized_boxes(px: npt.ArrayLike, rig: Rig, cfg: FusionConfig) -> CpBoxes:
-    """C_p for fusion: the person's thighs-to-hips rectangle at its range, clipped to the image
+    """C_p for fusion: the person's thighs rectangle at its range, clipped to the image
     and then capped at ``cp_max_share`` of the image's width and height around its centre, so a
     near person never makes it the whole image. Empty behind the camera or when under 100 px^2.
     """
