@@ -603,10 +603,11 @@ def _numeric(v: Any) -> bool:
 
 
 def write_results(df: Any, path: Path, cfg: ReplayConfig | None = None,
-                  recordings: Mapping[str, str] | None = None) -> Path:
+                  recordings: Mapping[str, str] | None = None,
+                  extra: Mapping[str, Any] | None = None) -> Path:
     """Write the results table atomically, with the batch's manifest (config, version, seed and
-    every recording's hash, ``{name: sha256}``) as its key-value metadata, as every table replay
-    writes."""
+    every recording's hash, ``{name: sha256}``, plus ``extra``) as its key-value metadata, as
+    every table replay writes."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -616,6 +617,7 @@ def write_results(df: Any, path: Path, cfg: ReplayConfig | None = None,
     if cfg is not None:
         man = manifest(recording_sha256=None, config=cfg, seed=cfg.seed)
         man["recordings"] = dict(sorted((recordings or {}).items()))
+        man.update(extra or {})
         table = table.replace_schema_metadata({**(table.schema.metadata or {}),
                                                **parquet_metadata(man)})
     with atomic_path(path, suffix=".parquet") as tmp:

@@ -480,11 +480,14 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
         raise ReplayError(f"no unit finished; first error: {unit_errors[0]}", path=out)
     df = df.rename(columns={"tracker": "tracker_base"})
     df.insert(df.columns.get_loc("tracker_base"), "tracker", df.pop("label"))
-    write_results(df, out / RESULTS_FILE, cfg, {u.name: u.recording_sha256 for u in units})
     report = protocol_report(df, out, out / REPORT_DIR, cols)
+    df = with_run_fields(df, report.corpus.runs)
+    renderers = _renderers(made)
+    write_results(df, out / RESULTS_FILE, cfg, {u.name: u.recording_sha256 for u in units},
+                  extra={"protocol": {**state, "renderers": renderers}})
     text = protocol_markdown(report.markdown(), runs=runs, duration_s=duration_s, seed=seed,
                              recordings=len(made), units=len(df), loop=which, columns=cols,
-                             renderers=_renderers(made))
+                             renderers=renderers)
     atomic_write_text(out / PROTOCOL_FILE, text)
     atomic_write_text(out / REPORT_DIR / "table1.md", text)  # the report says which loop, too
     return ProtocolResult(out, which, cols, [j.path for j in made], df, out / REPORT_DIR, text,
@@ -534,6 +537,23 @@ def _renderers(made: Sequence[SimJob]) -> dict[str, int]:
     return out
 
 
+def with_run_fields(df: Any, runs: Sequence[Mapping[str, Any]]) -> Any:
+    """``df`` with every field of its rescored runs (``protocol_report``) that it lacks:
+    CLEAR MOT counts, the cause of each false positive and loss, the target's speed. With them
+    ``results.parquet`` alone gives Table 1 (``replay protocol --merge``); ``run_dir`` is left
+    out, a path on this machine."""
+    import pandas as pd
+
+    have = set(df.columns) | {"run_dir"}
+    keys = [k for r in runs for k in r if k not in have]
+    keys = list(dict.fromkeys(keys))
+    if not keys:
+        return df
+    extra = pd.DataFrame([{"recording": r["recording"], "tracker": r["tracker"],
+                           **{k: r.get(k) for k in keys}} for r in runs])
+    return df.merge(extra, on=["recording", "tracker"], how="left", validate="one_to_one")
+
+
 def protocol_report(df: Any, root: Path, report_dir: Path, columns: Sequence[Column]) -> Any:
     """Table 1 of the protocol's results, one column block per protocol column, beside the
     paper's; the runs are scored again from their tables (replay.corpus)."""
@@ -566,23 +586,38 @@ def protocol_report(df: Any, root: Path, report_dir: Path, columns: Sequence[Col
 
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
-                      columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None
-                      ) -> str:
-    """The report table with how it was made (loop, columns, renderer) and the full command."""
+                      columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
+                      parts: Sequence[tuple[int, int]] = ()) -> str:
+    """The report table with how it was made (loop, columns, renderer) and the full command.
+
+    ``parts``: the (seed, runs) of each protocol merged into this one (``--merge``); then
+    ``runs`` and ``seed`` are not used.
+    """
     which = Loop(loop)
-    flags = (" --closed-loop" if which is Loop.CLOSED else "") + f" --runs {runs}" + (
-        f" --duration-s {duration_s:g}" if duration_s else "") + (
-        f" --seed {seed}" if seed else "")
-    flags += "".join(f" -t '{c.spec()}'" for c in columns)
-    full = runs == PAPER_RUNS and duration_s is None
+    loop_flag = " --closed-loop" if which is Loop.CLOSED else ""
+    tail = (f" --duration-s {duration_s:g}" if duration_s else "") + "".join(
+        f" -t '{c.spec()}'" for c in columns)
+    if parts:
+        seeds = sorted(s for first, n in parts for s in range(first, first + n))
+        runs = len(seeds)
+        full = seeds == list(range(PAPER_RUNS)) and duration_s is None
+        ranges = ", ".join(f"{first}-{first + n - 1}" if n > 1 else f"{first}"
+                           for first, n in sorted(parts))
+        made = (f"Merged by `replay protocol --merge` from {len(parts)} parts, each "
+                f"`replay protocol{loop_flag} --runs R --seed S{tail} --out DIR`, for seeds "
+                f"{ranges}")
+    else:
+        full = runs == PAPER_RUNS and duration_s is None
+        made = (f"Made by `replay protocol{loop_flag} --runs {runs}"
+                + (f" --seed {seed}" if seed else "") + f"{tail} --out DIR`")
     driven = ("closed loop: each column's tracker drove the robot in its own recordings, and "
               "the robot stopped while the tracker had no estimate" if which is Loop.CLOSED
               else "open loop: an oracle robot followed the truth, and every column replayed "
               "the same recordings")
     lines = [
         f"# The paper's protocol (simulated, {which.value} loop)", "",
-        f"Made by `replay protocol{flags} --out DIR`: {recordings} recordings of the `paper` "
-        f"suite ({runs} per speed and clothing), {units} tracker runs; {driven}.",
+        f"{made}: {recordings} recordings of the `paper` suite ({runs} per speed and "
+        f"clothing), {units} tracker runs; {driven}.",
     ]
     if columns:
         lines.append("Columns: " + ", ".join(
@@ -594,9 +629,8 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
     if not full:
         lines += ["This is a reduced protocol: fewer runs"
                   + (" and runs cut short" if duration_s else "") + " than the paper's. "
-                  "The full one (100 runs per speed, whole 38 m route) is "
-                  f"`replay protocol{' --closed-loop' if which is Loop.CLOSED else ''} "
-                  "--out DIR`."]
+                  f"The full one (100 runs per speed, whole 38 m route) is "
+                  f"`replay protocol{loop_flag} --out DIR`, or its parts merged."]
     # the report's own title line is replaced by ours
     body = table_md.split("\n", 1)[1] if table_md.startswith("# ") else table_md
     return "\n".join(lines) + "\n" + body.rstrip() + "\n"

@@ -216,6 +216,13 @@ def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Pat
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+        gone_by = time.monotonic() + 30  # its unit processes die a moment after, not with it
+        while time.monotonic() < gone_by:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.05)
     done = {p: p.stat().st_mtime_ns for p in finished(out)}
     assert 1 <= len(done) < 4
     assert not (out / "results.parquet").exists()

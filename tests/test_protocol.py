@@ -215,3 +215,55 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0, again.output
     assert _markers(out) == marks
+
+
+def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
+    """Two seed ranges merged give the table, rows and manifest of the protocol run at once;
+    parts of another protocol, or overlapping ones, are refused with one line."""
+    def run(runs: int, seed: int, name: str, *more: str) -> Path:
+        out = tmp_path / name
+        result = CliRunner().invoke(app, [
+            "protocol", "--runs", str(runs), "--seed", str(seed), "--duration-s", "2",
+            "--workers", "2", "--renderer", "tiny", "-t", "legs", "--out", str(out), *more])
+        assert result.exit_code == 0, result.output
+        return out
+
+    whole, a, b = run(2, 0, "whole"), run(1, 0, "a"), run(1, 1, "b")
+    merged = CliRunner().invoke(app, ["protocol", "--merge", str(a), "--merge",
+                                      str(b / "results.parquet"), "--out", str(tmp_path / "m")])
+    assert merged.exit_code == 0, merged.output
+    text = (tmp_path / "m" / "protocol.md").read_text()
+    assert "Merged by `replay protocol --merge` from 2 parts" in text
+    assert "for seeds 0, 1: 8 recordings" in text
+    assert "reduced protocol" in text  # 2 seeds of 50
+    one = (whole / "protocol.md").read_text().splitlines()
+    assert text.splitlines()[3:] == one[3:]  # the same table, intervals and causes included
+    moving = ["recording_path", "unit_dir", "unit_cpu_s", "unit_wall_s"]
+    expect = pd.read_parquet(whole / "results.parquet").sort_values(
+        ["tracker", "recording"]).reset_index(drop=True).drop(columns=moving)
+    got = pd.read_parquet(tmp_path / "m" / "results.parquet").drop(columns=moving)
+    pd.testing.assert_frame_equal(got, expect)
+    from replay.manifest import read_parquet_manifest
+
+    man = read_parquet_manifest(tmp_path / "m" / "results.parquet")
+    assert man is not None
+    assert man["protocol"]["seeds"] == [0, 1]
+    assert [p["seed"] for p in man["protocol"]["parts"]] == [0, 1]
+    assert man["config_sha256"] == read_parquet_manifest(a / "results.parquet")["config_sha256"]
+
+    def refused(*parts: Path) -> str:
+        args = ["protocol", "--out", str(tmp_path / "x")]
+        for p in parts:
+            args += ["--merge", str(p)]
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2, result.output
+        assert "Traceback" not in result.output
+        assert not (tmp_path / "x" / "results.parquet").exists()
+        return result.output
+
+    assert "parts must be disjoint seed ranges" in refused(a, whole)
+    short = run(1, 1, "short", "--duration-s", "1")
+    assert "duration_s 2.0 there, 1.0 here" in refused(a, short)
+    assert "no results.parquet" in refused(a, tmp_path / "nowhere")
+    pd.DataFrame({"x": [1]}).to_parquet(tmp_path / "plain.parquet")
+    assert "no protocol settings" in refused(a, tmp_path / "plain.parquet")

@@ -95,6 +95,10 @@ def register(app: typer.Typer) -> None:
         status: Annotated[Path | None, typer.Option(
             "--status", help="Print how far the protocol in this folder is; run nothing.")
         ] = None,
+        merge: Annotated[list[Path] | None, typer.Option(
+            "--merge", help="Merge these protocol folders (or their results.parquet), parts "
+            "run with disjoint --seed ranges, into one Table 1 in --out (repeatable).")
+        ] = None,
         runs: Annotated[int, typer.Option(
             "--runs", min=1, help="Recordings per speed and clothing, as `replay sim --suite "
             "paper --runs` counts them (50: the paper's 100 per speed).")] = 50,
@@ -122,6 +126,8 @@ def register(app: typer.Typer) -> None:
         `replay protocol --out DIR`, and in closed loop `replay protocol --closed-loop --out
         DIR`; a CI-sized one is `--runs 1 --duration-s 2`. Resumable: finished recordings and
         units are kept in DIR. Writes DIR/results.parquet, DIR/protocol.md and DIR/report/.
+        In parts: `--runs 10 --seed 0`, `--runs 10 --seed 10`, ..., then `--merge PART ...
+        --out DIR` (each part's results.parquet is all a merge reads).
         """
         from replay.config import load_config
         from replay.protocol import Loop, columns_of, run_protocol
@@ -131,6 +137,13 @@ def register(app: typer.Typer) -> None:
             return
         if out is None:
             raise ConfigError("give --out DIR (or --status DIR)")
+        if merge:
+            from replay.protocol_merge import merge_protocols
+
+            merged = merge_protocols(merge, out)
+            typer.echo(merged.markdown)
+            typer.echo(f"report: {out / 'report'}")
+            return
         check_number("--duration-s", duration_s, lo=0.0, lo_open=True, hi=MAX_SECONDS)
         require("pybullet")
         cfg = load_config(config, set_ or [])

@@ -1,0 +1,176 @@
+"""One Table 1 from protocols run in parts: ``replay protocol --merge PART... --out DIR``.
+
+The full protocol is 200 recordings and 1000 tracker runs: hours on one machine. Its runs are
+independent, so it can be run in parts, each a seed range of the same protocol
+(``replay protocol --runs 10 --seed 0``, ``--runs 10 --seed 10``, ...), on several machines or
+one after the other, and the parts merged. A part's ``results.parquet`` is all a merge needs
+(it carries every field Table 1 reads, and its protocol's settings in its manifest), so the
+parts to keep are small files; their recordings and unit folders can go.
+
+A merge refuses parts that are not the same protocol: another loop or run length, another
+replay version, a column whose config differs, or a run present twice. What it covers is said
+in its ``protocol.md``: the full protocol only when the parts' seeds are exactly 0 to 49.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from replay.atomic import atomic_write_text
+from replay.errors import ConfigError, OutputError
+from replay.protocol import (
+    PROTOCOL_FILE,
+    REPORT_DIR,
+    RESULTS_FILE,
+    Column,
+    Loop,
+    parse_column,
+    protocol_markdown,
+)
+
+#: The settings every part must share (from each part's manifest ``protocol`` block).
+SAME = ("loop", "duration_s", "replay_version")
+
+
+@dataclass(frozen=True)
+class Part:
+    """One protocol's results, as a merge reads them."""
+
+    path: Path
+    manifest: dict[str, Any]
+    state: dict[str, Any]  # the manifest's ``protocol`` block
+    rows: Any  # pandas DataFrame
+    sha256: str
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    out_dir: Path
+    parts: list[Part]
+    results: Any  # pandas DataFrame, every part's rows
+    markdown: str
+    full: bool
+
+
+def results_path(part: str | Path) -> Path:
+    """A part is a protocol folder or its ``results.parquet``."""
+    p = Path(part)
+    return p / RESULTS_FILE if p.is_dir() else p
+
+
+def read_part(part: str | Path) -> Part:
+    """A protocol's ``results.parquet`` and the protocol settings in its manifest."""
+    import pandas as pd
+    import pyarrow as pa
+
+    from replay.manifest import read_parquet_manifest
+
+    path = results_path(part)
+    if not path.is_file():
+        raise ConfigError("no protocol results here (no results.parquet)", path=Path(part))
+    try:
+        man = read_parquet_manifest(path) or {}
+        rows = pd.read_parquet(path)
+    except (OSError, ValueError, pa.ArrowException) as err:
+        raise ConfigError(f"unreadable protocol results: {err}", path=path) from err
+    state = man.get("protocol")
+    if not isinstance(state, dict):
+        raise ConfigError("not the results of a replay protocol (no protocol settings in its "
+                          "manifest)", path=path)
+    return Part(path, man, state, rows, hashlib.sha256(path.read_bytes()).hexdigest())
+
+
+def check_parts(parts: Sequence[Part]) -> list[Column]:
+    """The columns of the merge, in order; a ConfigError names the first part that does not
+    belong with the others."""
+    if not parts:
+        raise ConfigError("--merge needs at least one protocol folder or results.parquet")
+    first = parts[0]
+    configs: dict[str, tuple[str, Path]] = {}
+    seen: dict[tuple[str, str], Path] = {}
+    specs: list[str] = []
+    for part in parts:
+        for key in SAME:
+            if part.state.get(key) != first.state.get(key):
+                raise ConfigError(
+                    f"not the same protocol as {first.path}: {key} "
+                    f"{first.state.get(key)!r} there, {part.state.get(key)!r} here", path=part.path)
+        specs += [s for s in part.state.get("columns", []) if s not in specs]
+        for label, cfg_hash in part.rows[["tracker", "config_hash"]].drop_duplicates().itertuples(
+                index=False):
+            other = configs.setdefault(label, (cfg_hash, part.path))
+            if other[0] != cfg_hash:
+                raise ConfigError(f"column {label!r} ran with another config than in {other[1]}",
+                                  path=part.path)
+        for label, rec in part.rows[["tracker", "recording"]].itertuples(index=False):
+            where = seen.setdefault((label, rec), part.path)
+            if where != part.path:
+                raise ConfigError(f"{label} on {rec} is in {where} too: parts must be disjoint "
+                                  f"seed ranges", path=part.path)
+    return [parse_column(s) for s in specs]
+
+
+def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> MergeResult:
+    """Read, check and merge the parts; write ``DIR/results.parquet``, ``DIR/report/`` and
+    ``DIR/protocol.md`` as a protocol run in one go would (no per-frame plots: the parts' frame
+    tables are not needed, so they are not read)."""
+    import pandas as pd
+
+    from replay.batch import write_results
+    from replay.config import ReplayConfig
+    from replay.corpus import CorpusScore, aggregate
+    from replay.report import build_report, write_report
+
+    parts = [read_part(p) for p in parts_in]
+    columns = check_parts(parts)
+    out = Path(out_dir)
+    if any(out.resolve() == p.path.parent.resolve() for p in parts):
+        raise OutputError("--out must not be one of the parts", path=out)
+    df = pd.concat([p.rows for p in parts], ignore_index=True)
+    df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
+    runs = [_run(r) for r in df.to_dict("records")]
+    corpus = CorpusScore("speed", runs, aggregate(runs, "speed"), [], {})
+    report = build_report(corpus, paper_reference=True)
+    write_report(report, out / REPORT_DIR)
+    first = parts[0].state
+    part_seeds = [(int(p.state["seed"]), int(p.state["runs"])) for p in parts]
+    renderers: dict[str, int] = {}
+    for p in parts:
+        for k, v in (p.state.get("renderers") or {}).items():
+            renderers[k] = renderers.get(k, 0) + int(v)
+    text = protocol_markdown(
+        report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
+        recordings=int(df["recording_path"].nunique()), units=len(df),
+        loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds)
+    seeds = sorted(s for a, n in part_seeds for s in range(a, a + n))
+    full = "reduced protocol" not in text
+    totals = {k: sum(p.state.get(k) or 0 for p in parts)
+              for k in ("recordings", "units", "simulated_s")}
+    state = {**first, **totals, "seed": min(seeds), "runs": len(seeds), "seeds": seeds,
+             "columns": [c.spec() for c in columns], "renderers": renderers,
+             "parts": [{"file": str(p.path), "sha256": p.sha256, "seed": p.state["seed"],
+                        "runs": p.state["runs"], "rows": len(p.rows)} for p in parts]}
+    recordings = dict(zip(df["recording"], df["recording_sha256"], strict=True))
+    own: dict[str, Any] = {k: parts[0].manifest[k] for k in ("config", "config_sha256", "seed")
+           if k in parts[0].manifest}  # the parts' config, not this process's default
+    write_results(df, out / RESULTS_FILE, ReplayConfig(), recordings,
+                  extra={**own, "protocol": state})
+    atomic_write_text(out / PROTOCOL_FILE, text)
+    atomic_write_text(out / REPORT_DIR / "table1.md", text)
+    return MergeResult(out, parts, df, text, full)
+
+
+def _run(row: dict[str, Any]) -> dict[str, Any]:
+    """A results row as the corpus scorer's run: NaN back to None, numpy scalars to Python."""
+    out: dict[str, Any] = {}
+    for k, v in row.items():
+        if hasattr(v, "item"):
+            v = v.item()
+        out[k] = None if isinstance(v, float) and math.isnan(v) else v
+    out["scored"] = bool(out.get("scored"))
+    return out
