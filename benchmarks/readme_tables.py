@@ -15,6 +15,8 @@ Each table is a function below and sits in README.md between ``<!-- table:NAME -
 * ``paper``: the same trackers on the paper suite (2 seeds per speed and clothing, 30 s).
 * ``causes``: the hard suite's false-positive and lost episodes per cause (``replay.attribution``).
 * ``perf``: the performance figures of the benchmark scripts, beside their targets.
+* ``full``: the full-scale protocol, open and closed loop, from the results committed under
+  ``docs/protocol/`` (files only: no simulation).
 * ``protocol``: the reduced protocol (``replay protocol --runs 2 --duration-s 30``) and the same
   recordings replayed with the variant (``replay batch ... --set ...``), beside the paper's
   Table 1.
@@ -186,6 +188,49 @@ def protocol(work: Path) -> str:
             ref = PAPER_TABLE1.get(name, ("", "", "")) if paper else ("", "", "")
             lines.append(f"| {name} | " + " | ".join([*values, *ref]) + " |")
     return re.sub(r"\|  (?=\|)", "| ", "\n".join(lines))  # empty cells as "| |"
+
+
+#: The committed full-scale protocol, merged from its parts (docs/protocol.md, "In parts").
+FULL_DIR = ROOT / "docs" / "protocol"
+#: The paper's Table 1 per (tracker, speed): robot distance, false positives, runs, mu.
+PAPER_ROWS = (("paper MIL", "0.5", "28.2", "41", "100", "0.67"),
+              ("paper MIL", "0.9", "24.1", "49", "100", "0.57"),
+              ("paper Alg1", "0.5", "38", "0", "100", "1"),
+              ("paper Alg1", "0.9", "38", "0", "100", "1"))
+
+
+def full(work: Path, root: Path = FULL_DIR) -> str:
+    """The full-scale protocol (open and closed loop) from its committed results, one row per
+    column and speed, beside the paper's rows; reads files only."""
+    import pandas as pd
+
+    from replay.manifest import read_parquet_manifest
+    from replay.protocol_merge import report_of
+
+    lines = ["| loop | column | speed, m/s | runs | distance by robot, m | false positives | mu "
+             "| mu 95% CI | frames correct |", "|---" * 9 + "|"]
+    for loop in ("open", "closed"):
+        path = root / loop / "results.parquet"
+        if not path.is_file():
+            lines.append(f"| {loop} | not run yet | | | | | | | |")
+            continue
+        df = pd.read_parquet(path)
+        report = report_of(df)
+        state = (read_parquet_manifest(path) or {}).get("protocol", {})
+        order = [spec.split(":")[0] for spec in state.get("columns", [])]  # the protocol's
+        for label in sorted(report.corpus.groups,
+                            key=lambda t: order.index(t) if t in order else len(order)):
+            for speed, agg in report.corpus.groups[label].items():
+                lo, hi = report.intervals[(label, speed)]
+                part = df[(df["tracker"] == label) & (df["speed"].astype(str) == speed)]
+                lines.append(
+                    f"| {loop} | {label} | {speed} | {agg['N']} of 100 | "
+                    f"{agg['mean_robot_m']:.1f} | "
+                    f"{agg['N_f']} | {agg['mu']:.2f} | [{lo:.2f}, {hi:.2f}] | "
+                    f"{part['share_correct'].mean():.2f} |")
+    lines += [f"| paper (closed) | {t} | {v} | {n} | {d} | {f} | {m} | | |"
+              for t, v, d, f, n, m in PAPER_ROWS]
+    return "\n".join(lines)
 
 
 #: The hard suite's columns: hard_suite.py spec -> README title.
@@ -379,6 +424,7 @@ def perf(work: Path) -> str:
 
 
 TABLES: dict[str, Callable[[Path], str]] = {"variants": variants, "protocol": protocol,
+                                            "full": full,
                                             "hard": hard, "causes": causes, "paper": paper,
                                             "perf": perf}
 

@@ -587,11 +587,12 @@ def protocol_report(df: Any, root: Path, report_dir: Path, columns: Sequence[Col
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
                       columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
-                      parts: Sequence[tuple[int, int]] = ()) -> str:
+                      parts: Sequence[tuple[int, int]] = (), notes: Sequence[str] = ()
+                      ) -> str:
     """The report table with how it was made (loop, columns, renderer) and the full command.
 
     ``parts``: the (seed, runs) of each protocol merged into this one (``--merge``); then
-    ``runs`` and ``seed`` are not used.
+    ``runs`` and ``seed`` are not used. ``notes``: lines to add after the header.
     """
     which = Loop(loop)
     loop_flag = " --closed-loop" if which is Loop.CLOSED else ""
@@ -631,6 +632,7 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
                   + (" and runs cut short" if duration_s else "") + " than the paper's. "
                   f"The full one (100 runs per speed, whole 38 m route) is "
                   f"`replay protocol{loop_flag} --out DIR`, or its parts merged."]
+    lines += list(notes)
     # the report's own title line is replaced by ours
     body = table_md.split("\n", 1)[1] if table_md.startswith("# ") else table_md
     return "\n".join(lines) + "\n" + body.rstrip() + "\n"

@@ -123,8 +123,7 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
 
     from replay.batch import write_results
     from replay.config import ReplayConfig
-    from replay.corpus import CorpusScore, aggregate
-    from replay.report import build_report, write_report
+    from replay.report import write_report
 
     parts = [read_part(p) for p in parts_in]
     columns = check_parts(parts)
@@ -133,9 +132,7 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
         raise OutputError("--out must not be one of the parts", path=out)
     df = pd.concat([p.rows for p in parts], ignore_index=True)
     df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
-    runs = [_run(r) for r in df.to_dict("records")]
-    corpus = CorpusScore("speed", runs, aggregate(runs, "speed"), [], {})
-    report = build_report(corpus, paper_reference=True)
+    report = report_of(df)
     write_report(report, out / REPORT_DIR)
     first = parts[0].state
     part_seeds = [(int(p.state["seed"]), int(p.state["runs"])) for p in parts]
@@ -143,12 +140,15 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
     for p in parts:
         for k, v in (p.state.get("renderers") or {}).items():
             renderers[k] = renderers.get(k, 0) + int(v)
+    short = missing_runs(parts, columns)
     text = protocol_markdown(
         report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
         recordings=int(df["recording_path"].nunique()), units=len(df),
-        loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds)
+        loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
+        notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short
+        else [])
     seeds = sorted(s for a, n in part_seeds for s in range(a, a + n))
-    full = "reduced protocol" not in text
+    full = "reduced protocol" not in text and not short
     totals = {k: sum(p.state.get(k) or 0 for p in parts)
               for k in ("recordings", "units", "simulated_s")}
     state = {**first, **totals, "seed": min(seeds), "runs": len(seeds), "seeds": seeds,
@@ -163,6 +163,30 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
     atomic_write_text(out / PROTOCOL_FILE, text)
     atomic_write_text(out / REPORT_DIR / "table1.md", text)
     return MergeResult(out, parts, df, text, full)
+
+
+def missing_runs(parts: Sequence[Part], columns: Sequence[Column]) -> list[str]:
+    """``"LABEL: n of m in PART"`` for each part and column with fewer rows than its protocol
+    made units for (a unit that failed leaves no row)."""
+    out = []
+    for part in parts:
+        per_column = int(part.state.get("units") or 0) // max(1, len(part.state.get("columns")
+                                                                    or [0]))
+        counts = part.rows["tracker"].value_counts()
+        out += [f"{c.label}: {int(counts.get(c.label, 0))} of {per_column} in {part.path}"
+                for c in columns if int(counts.get(c.label, 0)) < per_column]
+    return out
+
+
+def report_of(df: Any) -> Any:
+    """Table 1 (``replay.report.Report``, grouped by speed, beside the paper's) of protocol
+    results rows, from the rows alone."""
+    from replay.corpus import CorpusScore, aggregate
+    from replay.report import build_report
+
+    runs = [_run(r) for r in df.to_dict("records")]
+    return build_report(CorpusScore("speed", runs, aggregate(runs, "speed"), [], {}),
+                        paper_reference=True)
 
 
 def _run(row: dict[str, Any]) -> dict[str, Any]:

@@ -251,6 +251,16 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     assert [p["seed"] for p in man["protocol"]["parts"]] == [0, 1]
     assert man["config_sha256"] == read_parquet_manifest(a / "results.parquet")["config_sha256"]
 
+    import pyarrow.parquet as pq
+
+    pq.write_table(pq.read_table(b / "results.parquet").slice(1), tmp_path / "b_short.parquet")
+    short = CliRunner().invoke(app, ["protocol", "--merge", str(a), "--merge",
+                                     str(tmp_path / "b_short.parquet"), "--out",
+                                     str(tmp_path / "m2")])
+    assert short.exit_code == 0, short.output
+    assert "Missing (units that failed in their part): legs: 3 of 4 in" in \
+        (tmp_path / "m2" / "protocol.md").read_text()
+
     def refused(*parts: Path) -> str:
         args = ["protocol", "--out", str(tmp_path / "x")]
         for p in parts:
