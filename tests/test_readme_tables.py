@@ -97,3 +97,10 @@ def test_perf_table_reads_each_figure_from_its_benchmark_output(
     assert cells[5] == "2.10 ms, 0.040 of an update"
     assert cells[6] == "tiny 1.00x, egl 5.00x"
     assert cells[7] == "1.90x; results identical on 1 and 2 workers: true; Ray +0.90 s per unit"
+
+
+def test_full_protocol_table_is_the_one_the_committed_results_give(tmp_path: Path) -> None:
+    """The README's full-scale table is computed from docs/protocol/ alone, so it cannot drift
+    from the committed results."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert rt.diff(text, "full", rt.full(tmp_path)) == ""
