@@ -2,14 +2,16 @@
 
 The laser and camera terms are alg1's (DESIGN 5.1, 5.2) with their own values here; the rest
 is fusion's own: the target's motion model and gate, the other people's tracks, occlusion and
-re-acquisition, and the camera's share of the decision. theta, lambda_6, lambda_7, gate_p,
-reacquire_theta, max_coast_s and leg_merge_m are the best trial of ``benchmarks/fusion_sweep/``
-(its ``space.toml`` and ``sweep.json`` are the provenance), rounded to 4 significant digits; the
-other fields keep the physical values given in their comments.
+re-acquisition, and the camera's share of the decision. theta, lambda_6, lambda_7, camera_veto,
+gate_p, reacquire_theta, reacquire_corr, max_coast_s and leg_merge_m are the best trial of
+``benchmarks/fusion_sweep/`` (its ``space.toml`` and ``sweep.json`` are the provenance: a search
+on hard-suite recordings of seed 2, never used while fusion was built, with a holdout), rounded
+to 4 significant digits; the other fields keep the physical values given in their comments.
 
-The leg-classifier, pairing, hold, spawn and camera-veto fields (``use_leg_classifier`` ..
-``camera_veto``, ``pair_by_tracks``, ``radial_lateral_m``) were added by hand, not swept: their
-values are physical (leg spread, walking speed) or the swept lambda_7, and they were checked on
+The leg-classifier, leg-pairing, hold and spawn fields (``use_leg_classifier``, ``p_leg_min``,
+``leg_lateral_m``, ``still_speed_mps``, ``hold_radius_m``, ``pair_by_tracks``,
+``radial_lateral_m`` and their neighbours) were added by hand, not swept: their values are
+physical (leg spread, walking speed), and they were checked on
 seed 0 of the hard suite (16 s) only, then measured once on the seed-1 holdout
 (``benchmarks/fusion_sweep/hard_suite.md`` has the figures and the commands). So were
 ``person_max_width_m`` (0.6 -> 0.75) and ``person_top_m`` (1.1 -> 0.9), checked on seed 0 of
@@ -51,7 +53,7 @@ class FusionConfig:
     #: Candidates laid out around each person-like cluster inside the gate (radius d/4).
     K_cluster: int = 20
     #: A candidate is accepted when its rho is under theta.
-    theta: float = 43.72
+    theta: float = 53.89
     #: Under sigma_tau the match is confident: the camera tracker may restart, S may refresh.
     sigma_tau: float = 7.0
     #: n5 (wall) needs |pearson(x, f)| >= sigma_1.
@@ -71,10 +73,10 @@ class FusionConfig:
     #: Weight of n5 (wall).
     lambda_5: float = 1.0
     #: Weight of n6 (camera tracker agreement); large so the camera takes part (DESIGN 5.2).
-    lambda_6: float = 11.39
+    lambda_6: float = 11.58
     #: Weight of n7 (appearance mismatch): with n7 = 1 only a laser match under theta - lambda_7
-    #: (about 12) survives, so the camera vetoes all but near-perfect laser matches.
-    lambda_7: float = 32.12
+    #: (about 23.5) survives, so the camera vetoes all but good laser matches.
+    lambda_7: float = 30.37
     #: n2 counts jumps of f above this many pixels.
     jump_px: int = 2
     #: n5 needs at least this many support columns.
@@ -106,14 +108,15 @@ class FusionConfig:
     isolation_m: float = 1.0
     #: A candidate whose rho is otherwise not asked (on the target's own leg detection; on a
     #: held still target's while another track is near) is refused when its camera terms
-    #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 32.12, when n7 = 1 (its C_p
-    #: does not look like S, e.g. another person crossing there).
-    camera_veto: float = 32.12
+    #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 30.37, when n7 = 1 (its C_p
+    #: does not look like S, e.g. another person crossing there); n6 alone (at most lambda_6)
+    #: never does.
+    camera_veto: float = 26.61
 
     # --- the target's motion model (constant velocity, odom frame)
-    #: Chi-square probability of the 2-dof motion gate (0.9767: chi2 = 7.52); nothing outside
+    #: Chi-square probability of the 2-dof motion gate (0.9848: chi2 = 8.37); nothing outside
     #: it is accepted.
-    gate_p: float = 0.9767
+    gate_p: float = 0.9848
     #: Process noise: white acceleration, standard deviation (m/s^2).
     accel_std_mps2: float = 1.0
     #: Measurement noise of a laser position (m).
@@ -127,18 +130,18 @@ class FusionConfig:
 
     # --- occlusion and re-acquisition
     #: Coast on the prediction (state occluded) for up to this long (s), then lost.
-    max_coast_s: float = 2.29
+    max_coast_s: float = 1.528
     #: Re-acquisition needs the laser part of rho under this ...
-    reacquire_theta: float = 30.59
+    reacquire_theta: float = 30.21
     #: ... and, when the candidate's C_p is in view, corr(S, C_p) at least this.
-    reacquire_corr: float = 0.8
+    reacquire_corr: float = 0.7705
 
     # --- the other people
     #: A cluster is person-like when it spans at most this (m; the diagonal of its bounding
     #: box: a long skirt seen from the side while turning spans 0.65 m) ...
     person_max_width_m: float = 0.75
     #: ... and person-like clusters nearer than this (m) are one person (two legs).
-    leg_merge_m: float = 0.675
+    leg_merge_m: float = 0.7044
     #: While the target walks at least this fast (m/s) ...
     walking_speed_mps: float = 0.3
     #: ... two clusters more than this (m) apart across its heading are not both its legs.
