@@ -97,3 +97,21 @@ def test_round_trip_and_hash_are_stable() -> None:
     assert to_dict(cfg) == to_dict(again)
     assert config_hash(cfg) == config_hash(again)
     assert config_hash(cfg) != config_hash(ReplayConfig())
+
+
+def test_fusion_defaults_are_the_committed_sweeps_best_trial() -> None:
+    """The swept fields of [fusion] are the best trial of benchmarks/fusion_sweep/sweep.json at 4
+    significant digits, and the space file searched exactly those fields."""
+    import json
+    import tomllib
+
+    from replay.fusion_config import FusionConfig
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks" / "fusion_sweep"
+    best = json.loads((root / "sweep.json").read_text())["best_params"]
+    space = tomllib.loads((root / "space.toml").read_text())
+    assert set(best) == set(space)
+    defaults = FusionConfig()
+    for key, value in best.items():
+        field = key.removeprefix("fusion.")
+        assert getattr(defaults, field) == float(f"{value:.4g}"), field
