@@ -278,6 +278,18 @@ def sim_jobs(out: Path, *, loop: Loop, columns: Sequence[Column], runs: int, see
     return jobs
 
 
+def discard_stale(path: Path) -> None:
+    """Remove a recording that is not current (made for another scenario, run length or
+    tracker config, or cut off by a kill) with its marker and steps, so it is made again: the
+    recordings folder is the protocol's own cache."""
+    for p in (_marker(path), steps_file(path)):  # the marker first: no half-current state
+        p.unlink(missing_ok=True)
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+
+
 def simulate_jobs(jobs: Sequence[SimJob], *, duration_s: float | None, executor: Executor,
                   renderer: str = "auto", on_start: Callable[..., None] | None = None,
                   on_outcome: Callable[[Any], None] | None = None) -> list[str]:
@@ -293,6 +305,7 @@ def simulate_jobs(jobs: Sequence[SimJob], *, duration_s: float | None, executor:
     args = []
     for j in todo:
         j.out_dir.mkdir(parents=True, exist_ok=True)
+        discard_stale(j.path)
         args.append((j.scenario, j.out_dir, duration_s,
                      _fingerprint(j.scenario, duration_s, j.follow_config), drawn,
                      j.follow_config))

@@ -216,6 +216,15 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     assert again.exit_code == 0, again.output
     assert _markers(out) == marks
 
+    # another config for one column: its recordings are made again (the tracker drives), the
+    # other column's are kept, and nothing fails on the stale recordings in the way
+    sims = {p: p.stat().st_mtime_ns for p in (out / "recordings").rglob(".*.scenario")}
+    changed = CliRunner().invoke(app, [*args, "--set", "mil.init.init_sector_deg=30"])
+    assert changed.exit_code == 0, changed.output
+    now = {p: p.stat().st_mtime_ns for p in (out / "recordings").rglob(".*.scenario")}
+    assert now.keys() == sims.keys()
+    assert {p.parent.name for p in sims if now[p] != sims[p]} == {"mil"}
+    assert len(pd.read_parquet(out / "results.parquet")) == 8
 
 def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     """Two seed ranges merged give the table, rows and manifest of the protocol run at once;
