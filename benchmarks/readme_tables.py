@@ -190,7 +190,8 @@ def protocol(work: Path) -> str:
     return re.sub(r"\|  (?=\|)", "| ", "\n".join(lines))  # empty cells as "| |"
 
 
-#: The committed full-scale protocol, merged from its parts (docs/protocol.md, "In parts").
+#: The committed full-scale protocol: ``LOOP/sNNN/results.parquet``, one per part (seeds NNN..),
+#: merged here as ``replay protocol --merge`` merges them (docs/protocol.md, "In parts").
 FULL_DIR = ROOT / "docs" / "protocol"
 #: The paper's Table 1 per (tracker, speed): robot distance, false positives, runs, mu.
 PAPER_ROWS = (("paper MIL", "0.5", "28.2", "41", "100", "0.67"),
@@ -200,24 +201,20 @@ PAPER_ROWS = (("paper MIL", "0.5", "28.2", "41", "100", "0.67"),
 
 
 def full(work: Path, root: Path = FULL_DIR) -> str:
-    """The full-scale protocol (open and closed loop) from its committed results, one row per
+    """The full-scale protocol (open and closed loop) from its committed parts, one row per
     column and speed, beside the paper's rows; reads files only."""
-    import pandas as pd
-
-    from replay.manifest import read_parquet_manifest
-    from replay.protocol_merge import report_of
+    from replay.protocol_merge import merged_rows, report_of
 
     lines = ["| loop | column | speed, m/s | runs | distance by robot, m | false positives | mu "
              "| mu 95% CI | frames correct |", "|---" * 9 + "|"]
     for loop in ("open", "closed"):
-        path = root / loop / "results.parquet"
-        if not path.is_file():
+        parts = sorted((root / loop).glob("s*/results.parquet"))
+        if not parts:
             lines.append(f"| {loop} | not run yet | | | | | | | |")
             continue
-        df = pd.read_parquet(path)
+        _, columns, df = merged_rows(parts)  # as `replay protocol --merge` reads them
         report = report_of(df)
-        state = (read_parquet_manifest(path) or {}).get("protocol", {})
-        order = [spec.split(":")[0] for spec in state.get("columns", [])]  # the protocol's
+        order = [c.label for c in columns]  # the protocol's column order
         for label in sorted(report.corpus.groups,
                             key=lambda t: order.index(t) if t in order else len(order)):
             for speed, agg in report.corpus.groups[label].items():

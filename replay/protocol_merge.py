@@ -115,23 +115,29 @@ def check_parts(parts: Sequence[Part]) -> list[Column]:
     return [parse_column(s) for s in specs]
 
 
+def merged_rows(parts_in: Sequence[str | Path]) -> tuple[list[Part], list[Column], Any]:
+    """The parts read and checked, the merge's columns, and every part's rows in one frame."""
+    import pandas as pd
+
+    parts = [read_part(p) for p in parts_in]
+    columns = check_parts(parts)
+    df = pd.concat([p.rows for p in parts], ignore_index=True)
+    df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
+    return parts, columns, df
+
+
 def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> MergeResult:
     """Read, check and merge the parts; write ``DIR/results.parquet``, ``DIR/report/`` and
     ``DIR/protocol.md`` as a protocol run in one go would (no per-frame plots: the parts' frame
     tables are not needed, so they are not read)."""
-    import pandas as pd
-
     from replay.batch import write_results
     from replay.config import ReplayConfig
     from replay.report import write_report
 
-    parts = [read_part(p) for p in parts_in]
-    columns = check_parts(parts)
+    parts, columns, df = merged_rows(parts_in)
     out = Path(out_dir)
     if any(out.resolve() == p.path.parent.resolve() for p in parts):
         raise OutputError("--out must not be one of the parts", path=out)
-    df = pd.concat([p.rows for p in parts], ignore_index=True)
-    df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
     report = report_of(df)
     write_report(report, out / REPORT_DIR)
     first = parts[0].state
