@@ -597,6 +597,11 @@ def protocol_report(df: Any, root: Path, report_dir: Path, columns: Sequence[Col
     return report
 
 
+def seeds_of(parts: Sequence[tuple[int, int]]) -> list[int]:
+    """The suite seeds that protocols of (seed, runs) covered, sorted."""
+    return sorted(s for first, n in parts for s in range(first, first + n))
+
+
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
                       columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
@@ -612,7 +617,7 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
     tail = (f" --duration-s {duration_s:g}" if duration_s else "") + "".join(
         f" -t '{c.spec()}'" for c in columns)
     if parts:
-        seeds = sorted(s for first, n in parts for s in range(first, first + n))
+        seeds = seeds_of(parts)
         runs = len(seeds)
         full = seeds == list(range(PAPER_RUNS)) and duration_s is None
         ranges = ", ".join(f"{first}-{first + n - 1}" if n > 1 else f"{first}"

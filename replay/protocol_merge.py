@@ -15,7 +15,6 @@ in its ``protocol.md``: the full protocol only when the parts' seeds are exactly
 from __future__ import annotations
 
 import hashlib
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any
 from replay.atomic import atomic_write_text
 from replay.errors import ConfigError, OutputError
 from replay.protocol import (
+    PAPER_RUNS,
     PROTOCOL_FILE,
     REPORT_DIR,
     RESULTS_FILE,
@@ -31,6 +31,7 @@ from replay.protocol import (
     Loop,
     parse_column,
     protocol_markdown,
+    seeds_of,
 )
 
 #: The settings every part must share (from each part's manifest ``protocol`` block).
@@ -153,8 +154,8 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
         notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short
         else [])
-    seeds = sorted(s for a, n in part_seeds for s in range(a, a + n))
-    full = "reduced protocol" not in text and not short
+    seeds = seeds_of(part_seeds)
+    full = seeds == list(range(PAPER_RUNS)) and first.get("duration_s") is None and not short
     totals = {k: sum(p.state.get(k) or 0 for p in parts)
               for k in ("recordings", "units", "simulated_s")}
     state = {**first, **totals, "seed": min(seeds), "runs": len(seeds), "seeds": seeds,
@@ -176,8 +177,8 @@ def missing_runs(parts: Sequence[Part], columns: Sequence[Column]) -> list[str]:
     made units for (a unit that failed leaves no row)."""
     out = []
     for part in parts:
-        per_column = int(part.state.get("units") or 0) // max(1, len(part.state.get("columns")
-                                                                    or [0]))
+        per_column = int(part.state.get("units") or 0) // max(1, len(part.state.get(
+            "columns", [])))
         counts = part.rows["tracker"].value_counts()
         out += [f"{c.label}: {int(counts.get(c.label, 0))} of {per_column} in {part.path}"
                 for c in columns if int(counts.get(c.label, 0)) < per_column]
@@ -196,11 +197,9 @@ def report_of(df: Any) -> Any:
 
 
 def _run(row: dict[str, Any]) -> dict[str, Any]:
-    """A results row as the corpus scorer's run: NaN back to None, numpy scalars to Python."""
-    out: dict[str, Any] = {}
-    for k, v in row.items():
-        if hasattr(v, "item"):
-            v = v.item()
-        out[k] = None if isinstance(v, float) and math.isnan(v) else v
+    """A results row as the corpus scorer's run: numpy scalars to Python, NaN back to None."""
+    from replay.batch import _clean
+
+    out = _clean({k: v.item() if hasattr(v, "item") else v for k, v in row.items()})
     out["scored"] = bool(out.get("scored"))
     return out
