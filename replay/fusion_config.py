@@ -17,6 +17,10 @@ seed 0 of the hard suite (16 s) only, then measured once on the seed-1 holdout
 ``person_max_width_m`` (0.6 -> 0.75) and ``person_top_m`` (1.1 -> 0.9), checked on seed 0 of
 the hard suite and on 8 full-length paper-suite recordings (runs 0 and 1 of each speed and
 clothing), then measured on the seed-1 holdout and on runs of the paper suite not looked at.
+The turning rules (``stride_min_m``, ``stride_memory_s``, ``stride_lateral_m``,
+``single_leg_std_m``, and the camera veto only beside another person) were set the same way:
+physical values, checked on seed 0 of the hard suite and those 8 paper recordings, then
+measured on the seed-1 holdout and on protocol seeds not looked at (docs/fusion.md).
 """
 
 from __future__ import annotations
@@ -146,6 +150,19 @@ class FusionConfig:
     walking_speed_mps: float = 0.3
     #: ... two clusters more than this (m) apart across its heading are not both its legs.
     leg_lateral_m: float = 0.35
+    #: The target's last stride (its legs at least ``stride_min_m`` apart in the pair that
+    #: measured it) is a second heading for that rule for ``stride_memory_s`` (s), with
+    #: ``stride_lateral_m`` (m, about a hip's width: it is the legs' own line, not a noisy
+    #: velocity) in place of ``leg_lateral_m``: at a corner the body, and the line its legs
+    #: part along, turns before the walking direction does.
+    stride_min_m: float = 0.3
+    stride_memory_s: float = 1.0
+    stride_lateral_m: float = 0.2
+    #: A single leg measures the person's centre with this much more noise (m, about half a
+    #: stride's offset): a one-leg measurement moves the target's filter less, and while no
+    #: one else is within ``isolation_m`` a pair about the prediction is preferred to one of
+    #: its legs (beside someone a pair may be one leg of each, so the nearest option wins).
+    single_leg_std_m: float = 0.2
     #: Every other person track pairs its own legs by its prediction and heading, as the target
     #: does, before the clusters left are paired nearest first ...
     pair_by_tracks: bool = True
@@ -216,6 +233,9 @@ class FusionConfig:
         _check(self.reacquire_theta > 0 and -1 <= self.reacquire_corr <= 1, "bad reacquire")
         _check(self.person_max_width_m > 0 and self.leg_merge_m >= 0, "bad person size")
         _check(self.own_radius_m >= 0, "own_radius_m must be >= 0")
+        _check(min(self.stride_min_m, self.stride_memory_s, self.stride_lateral_m,
+                   self.single_leg_std_m) >= 0,
+               "stride_min_m, stride_memory_s, stride_lateral_m, single_leg_std_m must be >= 0")
         _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0 and self.radial_lateral_m > 0,
                "bad walking/lateral")
         _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,

@@ -93,3 +93,34 @@ def in_laser(frame: Frame, rig: Rig, xy_odom: tuple[float, float]) -> np.ndarray
 
 def distance(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> float:
     return math.hypot(float(a[0]) - float(b[0]), float(a[1]) - float(b[1]))
+
+
+@dataclass(frozen=True)
+class TurningWalker(Walker):
+    """A walker that turns left by 90 degrees at ``corner_s`` (its pelvis path has a corner),
+    its body turning over ``turn_s`` about it as the simulator's people do: the legs scissor
+    ``stride_m`` either way along the body's heading, so across the corner they part along a
+    line the walking direction has not reached yet."""
+
+    corner_s: float = 2.0
+    turn_s: float = 0.8
+    stride_m: float = 0.3
+
+    def xy(self, t_s: float) -> tuple[float, float]:
+        v = math.hypot(*self.velocity_mps)
+        x0, y0 = self.start_xy_m
+        if t_s <= self.corner_s:
+            return (x0 + v * t_s, y0)
+        return (x0 + v * self.corner_s, y0 + v * (t_s - self.corner_s))
+
+    def heading_rad(self, t_s: float) -> float:
+        u = min(max((t_s - self.corner_s) / self.turn_s + 0.5, 0.0), 1.0)
+        return 0.5 * math.pi * u * u * (3.0 - 2.0 * u)
+
+    def legs_xy(self, t_s: float) -> np.ndarray:
+        a = self.heading_rad(t_s)
+        h = np.array([math.cos(a), math.sin(a)])
+        side = np.array([-h[1], h[0]]) * 0.1
+        head = h * self.stride_m * math.sin(2.0 * math.pi * 0.9 * t_s)
+        c = np.array(self.xy(t_s))
+        return np.stack([c + side + head, c - side - head])

@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from fusion_frames import Crowd, crowd_frames, distance, in_laser, legs
+from fusion_frames import Crowd, TurningWalker, crowd_frames, distance, in_laser, legs
 from person_frames import Scene, make_frames
 from synth import Walker
 
@@ -19,7 +19,7 @@ from replay.rig import Rig, load_profile
 from replay.trackers import Rejection, State, TrackStep, create
 from replay.trackers.fusion import FusionTracker
 from replay.trackers.kalman import CvState
-from replay.trackers.people import pair_clusters
+from replay.trackers.people import Track, pair_clusters
 from replay.types import Frame
 
 
@@ -38,7 +38,7 @@ def run(frames: list[Frame], rig: Rig, *overrides: str) -> list[TrackStep]:
 T1, T2, L = (1.75, 0.0), (2.3, 0.0), (2.3, 0.4)
 CENTS = np.array([T1, T2, L])
 ONES = np.ones(3)
-PRIOR = (np.array([2.0, 0.0]), np.linalg.inv(0.04 * np.eye(2)), 9.21)
+PRIOR = (np.array([2.0, 0.0]), 0.04 * np.eye(2), 9.21)
 
 
 def test_without_a_prior_the_nearest_clusters_pair() -> None:
@@ -108,7 +108,7 @@ def test_a_tracked_person_pairs_its_legs_by_its_own_heading() -> None:
     # ... while its track, predicted at (2, 0.05) and walking along +y, pairs them: the pair's
     # mean (2, 0) is 0.05 m away, d^2 = 0.05^2 / 0.2^2 = 0.0625, against 0.25^2 / 0.04 = 1.5625
     # for the nearer single leg; across its heading the legs are 0 m apart
-    track = (np.array([2.0, 0.05]), np.eye(2) / 0.04, 9.21, np.array([0.0, 1.0]))
+    track = (np.array([2.0, 0.05]), 0.04 * np.eye(2), 9.21, np.array([0.0, 1.0]))
     d = pair_clusters(cents, ones, legs_, 0.675, radial_lateral_m=0.35, others=[track])
     np.testing.assert_allclose(d.xy, [[2.0, 0.0]], atol=1e-12)
     assert d.target == -1  # no target prior: the first detection is the track's, not a target
@@ -214,7 +214,7 @@ def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> No
         assert any(distance(t.xy_m, beside_l) < 0.3 for t in others)
 
 
-def test_the_camera_vetoes_the_target_s_own_leg_detection(rig: Rig) -> None:
+def test_the_camera_vetoes_the_target_s_own_leg_detection_only_beside_someone(rig: Rig) -> None:
     # From frame 12 the person's colours are swapped (BGR -> RGB): C_p no longer looks like S
     frames = make_frames(Scene(n_frames=24))
     swapped = []
@@ -225,10 +225,69 @@ def test_the_camera_vetoes_the_target_s_own_leg_detection(rig: Rig) -> None:
             f = dataclasses.replace(f, image=dataclasses.replace(
                 f.image, decoder=lambda im=img: im))
         swapped.append(f)
-    steps = run(swapped, rig)
+    # alone, its own leg detection in the gate is the target whatever the camera says
+    assert all(s.state is State.TRACKING for s in run(swapped, rig))
+    # with another person 0.9 m beside it (within isolation_m 1.0) the camera tells them apart
+    t = create("fusion")
+    t.reset(rig, FusionConfig())
+    assert isinstance(t, FusionTracker)
+    steps = []
+    for f in swapped:
+        if f.index >= 12:
+            beside = t._target.position + np.array([0.0, 0.9])
+            t._others = [Track(99, CvState.start(beside, 0.12, 0.1), f.stamp_ns, hits=10)]
+        steps.append(t.step(f))
     assert all(s.state is State.TRACKING for s in steps[:12])
     assert all(s.state is not State.TRACKING for s in steps[12:])
     assert all(s.chosen_terms is None or s.chosen_terms.terms[7] > 0 for s in steps[12:])
     # with the veto out of reach the legs alone keep it
     steps = run(swapped, rig, "fusion.camera_veto=1000")
     assert all(s.state is State.TRACKING for s in steps)
+
+
+def test_a_pair_about_the_prediction_beats_the_leg_nearer_it() -> None:
+    # legs at (1.9, 0) and (2.4, 0), prediction (2, 0), S = 0.04 I: alone T1 is nearer
+    # (d^2 0.01 / 0.04 = 0.25) than the pair's mean (2.15, 0) (0.0225 / 0.04 = 0.5625) ...
+    cents, ones, legs_ = np.array([[1.9, 0.0], [2.4, 0.0]]), np.ones(2), np.ones(2, dtype=bool)
+    d = pair_clusters(cents, ones, legs_, 0.8, PRIOR)
+    np.testing.assert_allclose(d.xy[d.target], [1.9, 0.0], atol=1e-12)
+    assert d.single(d.target)
+    # ... but one leg measures the centre with 0.2^2 more variance: T1 costs
+    # 0.01 / 0.08 + ln(0.08^2) = -4.926, the pair 0.5625 + ln(0.04^2) = -5.875
+    d = pair_clusters(cents, ones, legs_, 0.8, PRIOR, single_var_m2=0.04)
+    np.testing.assert_allclose(d.xy[d.target], [2.15, 0.0], atol=1e-12)
+    assert not d.single(d.target)
+    np.testing.assert_allclose(np.abs(d.sep[d.target]), [0.5, 0.0], atol=1e-12)
+
+
+def test_legs_along_the_last_stride_are_a_pair_across_the_heading() -> None:
+    # 0.6 m apart along (0.6, 0.8): 0.48 m across a heading along +x (> 0.35), 0 across the
+    # stride's line; either heading may hold them
+    cents = np.array([[2.0, 0.0], [2.36, 0.48]])
+    ones, legs_ = np.ones(2), np.ones(2, dtype=bool)
+    prior = (np.array([2.18, 0.24]), 0.04 * np.eye(2), 9.21)
+    split = pair_clusters(cents, ones, legs_, 0.8, prior, heading=np.array([1.0, 0.0]),
+                          lateral_m=0.35)
+    assert len(split) == 2
+    both = pair_clusters(cents, ones, legs_, 0.8, prior,
+                         heading=np.array([[1.0, 0.0], [0.6, 0.8]]), lateral_m=0.35)
+    np.testing.assert_allclose(both.xy, [[2.18, 0.24]], atol=1e-12)
+
+
+def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
+    # walking +x at 0.7 m/s, then +y: across the corner the legs part up to 0.6 m along the
+    # body, which turns before the walking direction does
+    crowd = Crowd(target=TurningWalker((1.3, 0.0), (0.7, 0.0)), n_frames=45)
+    frames = crowd_frames(crowd, rig)
+    steps = run(frames, rig)
+    tracking = [s.state is State.TRACKING for s in steps]
+    assert all(tracking), tracking.index(False)
+    for s, f in zip(steps, frames, strict=True):
+        assert f.truth is not None
+        assert s.target_xy_m is not None
+        truth = in_laser(f, rig, f.truth.target_xy_m)
+        assert distance(s.target_xy_m, truth) < 0.35
+        # no person track of its own starts on the target's other leg for long
+        assert s.frame < 25 or not any(distance(t.xy_m, truth) < 0.5
+                                       for t in s.tracks if not t.is_target)
+

@@ -187,6 +187,8 @@ class FusionTracker:
 
             self._forest = load_model("").forest
         self._legs = False
+        self._stride: FloatArray | None = None  # world frame, see _stride_axis
+        self._stride_ns = 0
 
     # ------------------------------------------------------------------ frames
 
@@ -254,15 +256,24 @@ class FusionTracker:
             min_points=cfg.init.cluster_min_returns, max_width_m=cfg.person_max_width_m,
             forest=self._forest, p_leg_min=cfg.p_leg_min)
         pr, heading = None, None
+        lateral: float | FloatArray = cfg.leg_lateral_m
         others: list[Prior] = []
         if prior:
-            xy, s_inv, chi2, heading = self._prior(self._target, self._gate_chi2)
-            pr = (xy, s_inv, chi2)
+            xy, cov, chi2, heading = self._prior(self._target, self._gate_chi2)
+            pr = (xy, cov, chi2)
+            stride = self._stride_axis()
+            if stride is not None:  # the legs' own line: a tighter rule than the heading's
+                axes = [stride] if heading is None else [heading.reshape(-1, 2), stride]
+                lateral = np.array([cfg.leg_lateral_m] * (len(axes) - 1) +
+                                   [cfg.stride_lateral_m])
+                heading = np.vstack(axes)
             if cfg.pair_by_tracks:
                 others = [self._prior(t.state, self._track_chi2) for t in self._others]
         return pair_clusters(cents, sizes, leg, cfg.leg_merge_m, pr, legs_only=self._legs,
-                             heading=heading, lateral_m=cfg.leg_lateral_m,
-                             radial_lateral_m=cfg.radial_lateral_m, others=others)
+                             heading=heading, lateral_m=lateral,
+                             radial_lateral_m=cfg.radial_lateral_m, others=others,
+                             single_var_m2=cfg.single_leg_std_m**2 if prior and self._legs
+                             and self._isolated() else 0.0)
 
     def _heading(self, state: CvState) -> FloatArray | None:
         """The direction a person track walks in (laser frame, unit), or None below
@@ -270,6 +281,26 @@ class FusionTracker:
         v = self._rotation().T @ state.velocity
         speed = float(np.hypot(*v))
         return v / speed if speed >= self._cfg.walking_speed_mps else None
+
+    def _stride_axis(self) -> FloatArray | None:
+        """The line along which the target's legs last parted (laser frame, unit; its sign
+        means nothing), if seen in the last ``stride_memory_s``: it turns with the body at a
+        corner, before the filter's velocity does, so the legs stay a pair through the turn."""
+        if self._stride is None or \
+                self._stamp_ns - self._stride_ns > round(self._cfg.stride_memory_s * 1e9):
+            return None
+        return np.asarray(self._rotation().T @ self._stride, dtype=np.float64)
+
+    def _remember_stride(self, found: Detections, j: int) -> None:
+        """Keep the stride of the pair that measured the target, when its legs are at least
+        ``stride_min_m`` apart (closer, they pass each other and their line is across)."""
+        if found.sep is None or found.single(j):
+            return
+        sep = found.sep[j]
+        length = float(np.hypot(*sep))
+        if length >= self._cfg.stride_min_m:
+            self._stride = self._rotation() @ (sep / length)
+            self._stride_ns = self._stamp_ns
 
     def _in_laser(self, state: CvState) -> tuple[FloatArray, FloatArray]:
         """A person track's predicted position and innovation covariance, in the laser frame."""
@@ -280,7 +311,7 @@ class FusionTracker:
     def _prior(self, state: CvState, chi2: float) -> Prior:
         """A person track's prediction for pairing its legs (laser frame), gated at ``chi2``."""
         xy, cov = self._in_laser(state)
-        return xy, np.asarray(np.linalg.inv(cov), dtype=np.float64), chi2, self._heading(state)
+        return xy, cov, chi2, self._heading(state)
 
     def step(self, frame: Frame) -> TrackStep:
         cfg = self._cfg
@@ -349,9 +380,13 @@ class FusionTracker:
             return TrackStep(frame.index, frame.stamp_ns, state, events=events,
                              tracks=self._tracks(), gate=gate, **common)
 
-        # Accepted: the measurement is the detection under the chosen point.
+        # Accepted: the measurement is the detection under the chosen point; one leg measures
+        # the person's centre less well than a pair.
         j = int(near[best])
-        self._target = self._target.update(dets[j], cfg.meas_std_m)
+        one = self._legs and found.single(j)
+        self._target = self._target.update(
+            dets[j], math.hypot(cfg.meas_std_m, cfg.single_leg_std_m) if one else cfg.meas_std_m)
+        self._remember_stride(found, j)
         self._last_seen_ns = frame.stamp_ns
         used = {pairs[0]} if 0 in pairs else set()
         used.add(j)
@@ -405,11 +440,12 @@ class FusionTracker:
             outside |= np.append(far, False)[near]
         waive = ((mine & self._legs) | hold) & (was != State.LOST)
         appearance = (rho >= cfg.theta) & ~(waive & (was == State.TRACKING))
-        # The camera may still veto a waived candidate: always on the target's own leg
-        # detection, and for a held still target while someone is near.
+        # The camera may still veto a waived candidate while someone else is near: there it
+        # tells the target from the other person. Alone, the target's own leg detection in
+        # the gate is the target, and the camera, which sees only part of a near or turning
+        # person, would only lose it.
         veto = (scored.terms[:, 6] + scored.terms[:, 7]) >= cfg.camera_veto
-        crowded = not self._isolated()
-        appearance |= veto & (((mine & self._legs) | (hold & crowded)) & waive)
+        appearance |= veto & waive & (not self._isolated())
         laser_bad = (laser >= cfg.theta) & ~waive
         if was != State.TRACKING:
             laser_bad |= (laser >= cfg.reacquire_theta) & ~waive
@@ -471,18 +507,23 @@ class FusionTracker:
 
     def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
         """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along
-        its heading and ``leg_lateral_m`` across it (legs part along the way one walks), else
-        within ``spawn_still_m``."""
+        its heading or its last stride (``_stride_axis``) and ``leg_lateral_m`` across it (legs
+        part along the way one faces), else within ``spawn_still_m``."""
         cfg = self._cfg
         rel = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self._target.position
         v = self._target.velocity
         speed = float(np.hypot(*v))
         if speed < cfg.walking_speed_mps:
             return np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
-        h = v / speed
-        along = np.abs(rel @ h)
-        across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
-        return np.asarray((along <= cfg.spawn_clear_m) & (across <= cfg.leg_lateral_m))
+        axes = [(v / speed, cfg.leg_lateral_m)]
+        if self._stride_axis() is not None and self._stride is not None:
+            axes.append((self._stride, cfg.stride_lateral_m))
+        out = np.zeros(len(rel), dtype=bool)
+        for h, lateral in axes:
+            along = np.abs(rel @ h)
+            across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
+            out |= (along <= cfg.spawn_clear_m) & (across <= lateral)
+        return out
 
     def _isolated(self) -> bool:
         """No other person track seen in the last ``track_max_coast_s`` within

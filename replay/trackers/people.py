@@ -73,11 +73,18 @@ class Detections:
             points).
         leg: (M,) whether a detection holds a cluster the leg classifier calls a leg.
         target: the index of the detection formed around the target's prediction, or -1.
+        sep: (M, 2) a pair's second cluster minus its first (the stride), zero for a single
+            cluster; None when not recorded.
     """
 
     xy: FloatArray
     leg: npt.NDArray[np.bool_]
     target: int = -1
+    sep: FloatArray | None = None
+
+    def single(self, i: int) -> bool:
+        """Whether detection ``i`` is one cluster (one leg, or a skirt), not a pair."""
+        return self.sep is None or not bool(np.any(self.sep[i]))
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -88,19 +95,28 @@ def _pair_mean(cents: FloatArray, sizes: FloatArray, members: list[int]) -> Floa
                       dtype=np.float64)
 
 
-#: A person's prediction for pairing: (xy, S^-1, gate chi2, heading or None), laser frame.
+#: A person's prediction for pairing: (xy, S, gate chi2, headings or None), laser frame; S is
+#: the innovation covariance of a measurement by a pair of legs, the headings (H, 2) unit
+#: vectors along which the person's legs may part.
 Prior = tuple[FloatArray, FloatArray, float, "FloatArray | None"]
 
 
 def _claim(cents: FloatArray, sizes: FloatArray, free: npt.NDArray[np.bool_], ii: IntArray,
-           jj: IntArray, prior: Prior, lateral_m: float) -> list[int] | None:
-    """Of the free single clusters and free pairs ``(ii, jj)``, the one whose mean is nearest
-    the prediction (Mahalanobis, inside the gate; ties: singles first, then pair order); with a
-    heading, a pair more than ``lateral_m`` apart across it is no option."""
-    xy, s_inv, gate, heading = prior
+           jj: IntArray, prior: Prior, lateral_m: float | FloatArray, single_var_m2: float
+           ) -> list[int] | None:
+    """Of the free single clusters and free pairs ``(ii, jj)`` inside the gate, the most likely
+    measurement of the person: the smallest ``d^2 + ln det`` (ties: singles first, then pair
+    order). A single cluster measures the person's centre with ``single_var_m2`` more variance
+    (one leg is up to half a stride off it), so a pair about the prediction beats one of its
+    legs that the lagging prediction happens to be nearer. With headings, a pair more than
+    ``lateral_m`` (one value, or one per heading) apart across every one of them is no
+    option."""
+    xy, s, gate, heading = prior
     if heading is not None and len(ii):
         sep = cents[ii] - cents[jj]
-        keep = np.abs(sep[:, 0] * heading[1] - sep[:, 1] * heading[0]) <= lateral_m
+        h = np.asarray(heading, dtype=np.float64).reshape(-1, 2)
+        across = np.abs(sep[:, None, 0] * h[None, :, 1] - sep[:, None, 1] * h[None, :, 0])
+        keep = (across <= np.broadcast_to(lateral_m, len(h))[None, :]).any(axis=1)
         ii, jj = ii[keep], jj[keep]
     both = free[ii] & free[jj]
     ii, jj = ii[both], jj[both]
@@ -111,30 +127,39 @@ def _claim(cents: FloatArray, sizes: FloatArray, free: npt.NDArray[np.bool_], ii
     means = np.vstack([cents[singles], (cents[ii] * w_i[:, None] + cents[jj] * w_j[:, None])
                        / (w_i + w_j)[:, None]])
     r = means - xy
-    d2 = ((r @ s_inv) * r).sum(axis=1)  # r @ S^-1 @ r per option
-    inside = np.flatnonzero(d2 <= gate)
+    s_one = s + single_var_m2 * np.eye(2)
+    cost = np.concatenate([_d2(r[:len(singles)], s_one) + math.log(np.linalg.det(s_one)),
+                           _d2(r[len(singles):], s) + math.log(np.linalg.det(s))])
+    inside = np.flatnonzero(_d2(r, s) <= gate)  # the gate is the motion gate, for every option
     if not len(inside):
         return None
-    k = int(inside[np.argmin(d2[inside])])
+    k = int(inside[np.argmin(cost[inside])])
     return [int(singles[k])] if k < len(singles) else [int(ii[k - len(singles)]),
                                                         int(jj[k - len(singles)])]
+
+
+def _d2(r: FloatArray, s: FloatArray) -> FloatArray:
+    """r^T S^-1 r per row of (N, 2) ``r``."""
+    return np.asarray(((r @ np.linalg.inv(s)) * r).sum(axis=1), dtype=np.float64)
 
 
 def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool_],
                   merge_m: float, prior: tuple[FloatArray, FloatArray, float] | None = None,
                   legs_only: bool = False, heading: FloatArray | None = None,
-                  lateral_m: float = math.inf, radial_lateral_m: float = math.inf,
-                  others: Sequence[Prior] = ()) -> Detections:
+                  lateral_m: float | FloatArray = math.inf, radial_lateral_m: float = math.inf,
+                  others: Sequence[Prior] = (), single_var_m2: float = 0.0) -> Detections:
     """Clusters (centroids ``cents``, point counts ``sizes``, leg flags ``leg``) paired into
     people.
 
-    With a ``prior`` ``(xy, S^-1, gate chi2)`` (the target's prediction and its innovation
+    With a ``prior`` ``(xy, S, gate chi2)`` (the target's prediction and its innovation
     covariance), the target's legs are paired first, by the prediction: of every single cluster
-    and every pair nearer than ``merge_m``, the one whose mean has the smallest Mahalanobis
-    distance to the prediction (inside the gate) is the target's detection; with ``legs_only``
-    only leg clusters qualify there, and with a ``heading`` (a unit vector, the target's
-    direction of walking) a pair whose legs are more than ``lateral_m`` apart across it is not
-    one person (legs part along the way one walks). Each of ``others`` (the other person
+    and every pair nearer than ``merge_m``, the most likely measurement of it inside the gate
+    (``_claim``: a single cluster counts ``single_var_m2`` more variance) is the target's
+    detection; with ``legs_only`` only leg clusters qualify there, and with a ``heading`` (unit
+    vectors (H, 2) or (2,): the target's direction of walking, the way its last stride
+    pointed) a pair whose legs are more than ``lateral_m`` (one value, or one per heading)
+    apart across every one of them is not one person (legs part along the way one faces);
+    the ``others`` take its first value. Each of ``others`` (the other person
     tracks' predictions, with their own headings) then pairs its legs the same way from the
     clusters left. The rest are paired nearest pairs first, each cluster at most once, and a
     pair is a leg detection when either cluster is a leg; there no heading is known (a new
@@ -146,6 +171,7 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
     used = np.zeros(n, dtype=bool)
     out: list[FloatArray] = []
     out_leg: list[bool] = []
+    out_sep: list[FloatArray] = []
     target = -1
     d = np.hypot(*(cents[:, None, :] - cents[None, :, :]).transpose(2, 0, 1)) if n else \
         np.zeros((0, 0))
@@ -153,7 +179,9 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
     ok = leg if legs_only else np.ones(n, dtype=bool)
     claims = [] if prior is None else [(*prior, heading)]
     for c, p in enumerate([*claims, *others]):
-        best = _claim(cents, sizes, ok & ~used, near_i, near_j, p, lateral_m) if n else None
+        lat = lateral_m if c == 0 and claims else float(np.atleast_1d(lateral_m)[0])
+        best = _claim(cents, sizes, ok & ~used, near_i, near_j, p, lat,
+                      single_var_m2) if n else None
         if best is None:
             continue
         if c == 0 and claims:
@@ -161,6 +189,7 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
         used[best] = True
         out.append(_pair_mean(cents, sizes, best))
         out_leg.append(bool(leg[best].any()))
+        out_sep.append(cents[best[-1]] - cents[best[0]])
     if math.isfinite(radial_lateral_m) and len(near_i):
         mid = (cents[near_i] + cents[near_j]) / 2.0
         ray = mid / np.maximum(np.hypot(*mid.T), 1e-9)[:, None]
@@ -178,11 +207,14 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
         if mate[i] < 0:
             out.append(cents[i])
             out_leg.append(bool(leg[i]))
+            out_sep.append(np.zeros(2))
         elif i < mate[i]:
             out.append(_pair_mean(cents, sizes, [i, int(mate[i])]))
             out_leg.append(bool(leg[i] or leg[mate[i]]))
+            out_sep.append(cents[mate[i]] - cents[i])
     return Detections(np.asarray(out, dtype=np.float64).reshape(-1, 2),
-                      np.asarray(out_leg, dtype=bool), target)
+                      np.asarray(out_leg, dtype=bool), target,
+                      np.asarray(out_sep, dtype=np.float64).reshape(-1, 2))
 
 
 def leg_clusters(scan: Scan, *, join_m: float, window_beams: int, min_points: int,
