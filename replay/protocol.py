@@ -427,9 +427,14 @@ def _state(out: Path, *, loop: Loop, columns: Sequence[Column], runs: int,
            duration_s: float | None, seed: int, jobs: Sequence[SimJob]) -> dict[str, Any]:
     sim_s = sum(min(j.scenario.duration_s, duration_s or j.scenario.duration_s) for j in jobs)
     units = len(jobs) if loop is Loop.CLOSED else len(jobs) * len(columns)
+    # each recording's expected marker: --status tells a current recording from a stale one
+    # (another tracker config) without the config itself
+    expected = {j.path.relative_to(out).as_posix(): _fingerprint(j.scenario, duration_s,
+                                                                 j.follow_config) for j in jobs}
     return {"schema": STATE_SCHEMA, "loop": loop.value, "runs": runs, "duration_s": duration_s,
             "seed": seed, "columns": [c.spec() for c in columns], "recordings": len(jobs),
-            "units": units, "simulated_s": sim_s, "replay_version": __version__}
+            "units": units, "simulated_s": sim_s, "replay_version": __version__,
+            "expected": expected}
 
 
 def _check_state(out: Path, state: Mapping[str, Any]) -> None:
@@ -497,7 +502,8 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
     df = with_run_fields(df, report.corpus.runs)
     renderers = _renderers(made)
     write_results(df, out / RESULTS_FILE, cfg, {u.name: u.recording_sha256 for u in units},
-                  extra={"protocol": {**state, "renderers": renderers}})
+                  extra={"protocol": {**{k: v for k, v in state.items() if k != "expected"},
+                                      "renderers": renderers}})
     text = protocol_markdown(report.markdown(), runs=runs, duration_s=duration_s, seed=seed,
                              recordings=len(made), units=len(df), loop=which, columns=cols,
                              renderers=renderers)
@@ -695,11 +701,16 @@ def protocol_status(out_dir: str | Path) -> ProtocolStatus:
     except (OSError, ValueError) as err:
         raise ConfigError(f"unreadable protocol state: {err}", path=path) from err
     markers = []
+    expected = state.get("expected")
     for m in sorted((out / RECORDINGS_DIR).rglob(".*.scenario")):
         rec = m.with_name(m.name[1:-len(".scenario")])
         data = read_marker(rec)
-        if rec.exists() and data is not None:
-            markers.append(data)
+        if not rec.exists() or data is None:
+            continue
+        if isinstance(expected, dict) and expected.get(
+                rec.relative_to(out).as_posix()) != data.get("fingerprint"):
+            continue  # stale (another config or run length): the next run makes it again
+        markers.append(data)
     rows: list[dict[str, Any]] = []
     for unit_json in sorted((out / UNITS_DIR).glob(f"*/{UNIT_MARKER}")):
         try:

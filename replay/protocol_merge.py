@@ -116,26 +116,53 @@ def check_parts(parts: Sequence[Part]) -> list[Column]:
     return [parse_column(s) for s in specs]
 
 
-def merged_rows(parts_in: Sequence[str | Path]) -> tuple[list[Part], list[Column], Any]:
-    """The parts read and checked, the merge's columns, and every part's rows in one frame."""
+def only_columns(parts: Sequence[Part], labels: Sequence[str]) -> list[Part]:
+    """The parts with only the columns labelled ``labels``: a column whose tracker changed is
+    left out of the parts made before, and merged from a part that ran it again."""
+    import dataclasses
+
+    have = {parse_column(s).label for p in parts for s in p.state.get("columns", [])}
+    unknown = [label for label in labels if label not in have]
+    if unknown:
+        raise ConfigError(f"-t {unknown[0]!r}: no such column in the parts (they have: "
+                          f"{', '.join(sorted(have))})", path=parts[0].path if parts else None)
+    out = []
+    for p in parts:
+        specs = p.state.get("columns", [])
+        kept = [s for s in specs if parse_column(s).label in labels]
+        per_column = int(p.state.get("units") or 0) // max(1, len(specs))
+        state = {**p.state, "columns": kept, "units": per_column * len(kept)}
+        rows = p.rows[p.rows["tracker"].isin(labels)].reset_index(drop=True)
+        out.append(dataclasses.replace(p, state=state, rows=rows))
+    return [p for p in out if p.state["columns"]]
+
+
+def merged_rows(parts_in: Sequence[str | Path], labels: Sequence[str] | None = None
+                ) -> tuple[list[Part], list[Column], Any]:
+    """The parts read and checked (only the columns ``labels``, when given), the merge's
+    columns, and every part's rows in one frame."""
     import pandas as pd
 
     parts = [read_part(p) for p in parts_in]
+    if labels:
+        parts = only_columns(parts, labels)
     columns = check_parts(parts)
     df = pd.concat([p.rows for p in parts], ignore_index=True)
     df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
     return parts, columns, df
 
 
-def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> MergeResult:
-    """Read, check and merge the parts; write ``DIR/results.parquet``, ``DIR/report/`` and
-    ``DIR/protocol.md`` as a protocol run in one go would (no per-frame plots: the parts' frame
-    tables are not needed, so they are not read)."""
+def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
+                    labels: Sequence[str] | None = None) -> MergeResult:
+    """Read, check and merge the parts (only the columns ``labels``, when given); write
+    ``DIR/results.parquet``, ``DIR/report/`` and ``DIR/protocol.md`` as a protocol run in one go
+    would (no per-frame plots: the parts' frame tables are not needed, so they are not
+    read)."""
     from replay.batch import write_results
     from replay.config import ReplayConfig
     from replay.report import write_report
 
-    parts, columns, df = merged_rows(parts_in)
+    parts, columns, df = merged_rows(parts_in, labels)
     out = Path(out_dir)
     if any(out.resolve() == p.path.parent.resolve() for p in parts):
         raise OutputError("--out must not be one of the parts", path=out)
@@ -173,15 +200,16 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path) -> Merg
 
 
 def missing_runs(parts: Sequence[Part], columns: Sequence[Column]) -> list[str]:
-    """``"LABEL: n of m in PART"`` for each part and column with fewer rows than its protocol
-    made units for (a unit that failed leaves no row)."""
+    """``"LABEL: n of m in PART"`` for each part and each of its own columns with fewer rows
+    than its protocol made units for (a unit that failed leaves no row)."""
     out = []
     for part in parts:
         per_column = int(part.state.get("units") or 0) // max(1, len(part.state.get(
             "columns", [])))
         counts = part.rows["tracker"].value_counts()
+        own = {parse_column(s).label for s in part.state.get("columns", [])}
         out += [f"{c.label}: {int(counts.get(c.label, 0))} of {per_column} in {part.path}"
-                for c in columns if int(counts.get(c.label, 0)) < per_column]
+                for c in columns if c.label in own and int(counts.get(c.label, 0)) < per_column]
     return out
 
 

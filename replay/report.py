@@ -138,7 +138,8 @@ class Report:
         c = self.corpus
         lines = ["# Accuracy on the corpus (paper Table 1 layout)", "",
                  f"Grouped by: {c.group_by or 'nothing (all runs)'}. "
-                 f"Runs: {len({r['recording'] for r in c.runs})} recordings, "
+                 f"Runs: {len({r.get('recording_path') or r['recording'] for r in c.runs})} "
+                 "recordings, "
                  f"{len(c.runs)} tracker runs. mu = 0.5 * (1 + sum(l)/sum(L) - N_f/N) (Eq. 5).",
                  "", head, sep, *body, ""]
         unscored = [r for r in c.runs if not r["scored"]]

@@ -188,6 +188,7 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     assert "(simulated, closed loop)" in text
     assert (out / "report" / "table1.md").read_text() == text
     assert "drove the robot" in text
+    assert "Runs: 8 recordings, 8 tracker runs." in text  # a recording per column
     df = pd.read_parquet(out / "results.parquet")
     assert sorted(df["tracker"]) == ["fusion"] * 4 + ["mil"] * 4
     assert set(df["loop"]) == {"closed"}
@@ -225,6 +226,15 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     assert now.keys() == sims.keys()
     assert {p.parent.name for p in sims if now[p] != sims[p]} == {"mil"}
     assert len(pd.read_parquet(out / "results.parquet")) == 8
+    # --status counts only recordings the protocol's state expects: a run stopped after it
+    # wrote another config's state leaves the old recordings stale, not done
+    assert protocol_status(out).recordings_done == 8
+    state_file = out / "protocol.json"
+    state = json.loads(state_file.read_text())
+    state["expected"] = {k: ("other" if k.startswith("recordings/mil/") else v)
+                         for k, v in state["expected"].items()}
+    state_file.write_text(json.dumps(state))
+    assert protocol_status(out).recordings_done == 4
 
 def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     """Two seed ranges merged give the table, rows and manifest of the protocol run at once;
@@ -281,6 +291,22 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
         return result.output
 
     assert "parts must be disjoint seed ranges" in refused(a, whole)
+    # a column run again: -t merges only the columns kept from the part made before it
+    old = run(1, 0, "old", "-t", "mil")
+    assert "legs on paper_" in refused(old, a)
+    cut = CliRunner().invoke(app, ["protocol", "--merge", str(old), "-t", "mil", "--out",
+                                   str(tmp_path / "cut")])
+    assert cut.exit_code == 0, cut.output
+    both = CliRunner().invoke(app, ["protocol", "--merge", str(tmp_path / "cut"), "--merge",
+                                    str(a), "--out", str(tmp_path / "both")])
+    assert both.exit_code == 0, both.output
+    rows = pd.read_parquet(tmp_path / "both" / "results.parquet")
+    assert sorted(rows["tracker"]) == ["legs"] * 4 + ["mil"] * 4
+    assert "Missing" not in (tmp_path / "both" / "protocol.md").read_text()
+    unknown = CliRunner().invoke(app, ["protocol", "--merge", str(old), "-t", "fusion",
+                                       "--out", str(tmp_path / "y")])
+    assert unknown.exit_code == 2
+    assert "no such column in the parts" in unknown.output
     short = run(1, 1, "short", "--duration-s", "1")
     assert "duration_s 2.0 there, 1.0 here" in refused(a, short)
     assert "no results.parquet" in refused(a, tmp_path / "nowhere")

@@ -97,7 +97,8 @@ def register(app: typer.Typer) -> None:
         ] = None,
         merge: Annotated[list[Path] | None, typer.Option(
             "--merge", help="Merge these protocol folders (or their results.parquet), parts "
-            "run with disjoint --seed ranges, into one Table 1 in --out (repeatable).")
+            "run with disjoint --seed ranges, into one Table 1 in --out (repeatable); with -t, "
+            "only those columns.")
         ] = None,
         runs: Annotated[int, typer.Option(
             "--runs", min=1, help="Recordings per speed and clothing, as `replay sim --suite "
@@ -127,10 +128,11 @@ def register(app: typer.Typer) -> None:
         DIR`; a CI-sized one is `--runs 1 --duration-s 2`. Resumable: finished recordings and
         units are kept in DIR. Writes DIR/results.parquet, DIR/protocol.md and DIR/report/.
         In parts: `--runs 10 --seed 0`, `--runs 10 --seed 10`, ..., then `--merge PART ...
-        --out DIR` (each part's results.parquet is all a merge reads).
+        --out DIR` (each part's results.parquet is all a merge reads); with `-t`, only those
+        columns are merged (to take a column run again from another part).
         """
         from replay.config import load_config
-        from replay.protocol import Loop, columns_of, run_protocol
+        from replay.protocol import Loop, columns_of, parse_column, run_protocol
 
         if status is not None:
             print_status(status)
@@ -140,7 +142,8 @@ def register(app: typer.Typer) -> None:
         if merge:
             from replay.protocol_merge import merge_protocols
 
-            merged = merge_protocols(merge, out)
+            labels = [parse_column(t).label for t in tracker] if tracker else None
+            merged = merge_protocols(merge, out, labels)
             typer.echo(merged.markdown)
             typer.echo(f"report: {out / 'report'}")
             return
