@@ -84,6 +84,10 @@ def test_every_format_reads_back_with_its_roles(runs: dict[str, Path], key: str)
     assert {k: (v or "").lstrip("/") for k, v in info.roles.items() if k in ROLES} == {
         k: v.lstrip("/") for k, v in ROLES.items()}
     assert info.rig_source == "tf_static+camera_info"
+    # every message, the scenario's description too, is stamped in the recording's time: its
+    # duration is the run's, not the stamps' distance from 1970
+    assert 0 < info.duration_s < 2.0
+    assert {t.name: t.rate_hz for t in info.topics}["/scan_raw"] == pytest.approx(10.0, rel=0.3)
     with open_frames(path, FramesConfig()) as frames:
         got = list(frames)
         meta = frames.meta
@@ -164,3 +168,14 @@ def test_log_time_is_the_stamp_plus_the_configured_delay(tmp_path: Path) -> None
             header = msg.transforms[0].header if conn.topic.startswith("/tf") else msg.header
             stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
             assert log_ns == stamp_ns + 7_000_000, conn.topic
+
+
+def test_a_suite_recording_lasts_as_long_as_its_run(tmp_path: Path) -> None:
+    # a hard-suite scenario also records what it is (/sim/scenario), stamped at its start like
+    # every other message, so the recording's duration and rates are the run's
+    from replay.sim.suites import suite
+
+    sc = next(iter(suite("hard", runs=1, seed=0)))
+    info = recording_info(simulate(sc, tmp_path, duration_s=0.5).path, FramesConfig())
+    assert 0 < info.duration_s < 2.0
+    assert {t.name: t.rate_hz for t in info.topics}["/scan_raw"] == pytest.approx(10.0, rel=0.3)

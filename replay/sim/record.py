@@ -316,7 +316,7 @@ def simulate(sc: Scenario, out_dir: Path, *, duration_s: float | None = None,
         w.write(TF_STATIC, start_ns + delay_ns, static)
         if sc.group:  # what the recording is, for scoring by group (replay.scenario_meta)
             w.add_topic(SCENARIO_TOPIC, "std_msgs/msg/String")
-            w.write(SCENARIO_TOPIC, delay_ns, m.store.types["std_msgs/msg/String"](
+            w.write(SCENARIO_TOPIC, start_ns + delay_ns, m.store.types["std_msgs/msg/String"](
                 data=encode_scenario_meta(scenario_meta(sc, sim.sc))))
         lz = sim.laser
 
