@@ -628,7 +628,8 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
         full = seeds == list(range(PAPER_RUNS)) and duration_s is None
         ranges = ", ".join(f"{first}-{first + n - 1}" if n > 1 else f"{first}"
                            for first, n in sorted(parts))
-        made = (f"Merged by `replay protocol --merge` from {len(parts)} parts, each "
+        plural = "s" if len(parts) != 1 else ""
+        made = (f"Merged by `replay protocol --merge` from {len(parts)} part{plural}, each "
                 f"`replay protocol{loop_flag} --runs R --seed S{tail} --out DIR`, for seeds "
                 f"{ranges}")
     else:
