@@ -611,23 +611,29 @@ def seeds_of(parts: Sequence[tuple[int, int]]) -> list[int]:
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
                       columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
-                      parts: Sequence[tuple[int, int]] = (), notes: Sequence[str] = ()
-                      ) -> str:
+                      parts: Sequence[tuple[int, int]] = (), notes: Sequence[str] = (),
+                      part_columns: Sequence[Sequence[str]] = ()) -> str:
     """The report table with how it was made (loop, columns, renderer) and the full command.
 
     ``parts``: the (seed, runs) of each protocol merged into this one (``--merge``); then
-    ``runs`` and ``seed`` are not used. ``notes``: lines to add after the header.
+    ``runs`` and ``seed`` are not used, and ``part_columns`` (the column labels of each part,
+    when they differ) says which seeds each column has. ``notes``: lines to add after the
+    header.
     """
     which = Loop(loop)
     loop_flag = " --closed-loop" if which is Loop.CLOSED else ""
     tail = (f" --duration-s {duration_s:g}" if duration_s else "") + "".join(
         f" -t '{c.spec()}'" for c in columns)
     if parts:
-        seeds = seeds_of(parts)
-        runs = len(seeds)
-        full = seeds == list(range(PAPER_RUNS)) and duration_s is None
-        ranges = ", ".join(f"{first}-{first + n - 1}" if n > 1 else f"{first}"
-                           for first, n in sorted(parts))
+        labels = [list(c) for c in part_columns] or [[c.label for c in columns]] * len(parts)
+        per_column = [seeds_of([p for p, own in zip(parts, labels, strict=True) if c.label in own])
+                      for c in columns] or [seeds_of(parts)]
+        runs = min(len(s) for s in per_column)
+        full = all(s == list(range(PAPER_RUNS)) for s in per_column) and duration_s is None
+        split = any(own != labels[0] for own in labels)
+        ranges = ", ".join((f"{first}-{first + n - 1}" if n > 1 else f"{first}")
+                           + (f" ({', '.join(own)})" if split else "")
+                           for (first, n), own in sorted(zip(parts, labels, strict=True)))
         plural = "s" if len(parts) != 1 else ""
         made = (f"Merged by `replay protocol --merge` from {len(parts)} part{plural}, each "
                 f"`replay protocol{loop_flag} --runs R --seed S{tail} --out DIR`, for seeds "

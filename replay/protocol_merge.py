@@ -177,12 +177,18 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
     short = missing_runs(parts, columns)
     text = protocol_markdown(
         report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
-        recordings=int(df["recording_path"].nunique()), units=len(df),
+        recordings=int(df["recording_sha256"].nunique()), units=len(df),
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
+        part_columns=[[parse_column(c).label for c in p.state.get("columns", [])]
+                      for p in parts],
         notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short
         else [])
-    seeds = seeds_of(part_seeds)
-    full = seeds == list(range(PAPER_RUNS)) and first.get("duration_s") is None and not short
+    owned = [{parse_column(c).label for c in p.state.get("columns", [])} for p in parts]
+    per_column = [seeds_of([ps for ps, o in zip(part_seeds, owned, strict=True) if c.label in o])
+                  for c in columns]
+    seeds = sorted(set(seeds_of(part_seeds)))
+    full = all(s == list(range(PAPER_RUNS)) for s in per_column) and \
+        first.get("duration_s") is None and not short
     totals = {k: sum(p.state.get(k) or 0 for p in parts)
               for k in ("recordings", "units", "simulated_s")}
     state = {**first, **totals, "seed": min(seeds), "runs": len(seeds), "seeds": seeds,

@@ -302,7 +302,10 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     assert both.exit_code == 0, both.output
     rows = pd.read_parquet(tmp_path / "both" / "results.parquet")
     assert sorted(rows["tracker"]) == ["legs"] * 4 + ["mil"] * 4
-    assert "Missing" not in (tmp_path / "both" / "protocol.md").read_text()
+    text = (tmp_path / "both" / "protocol.md").read_text()
+    assert "Missing" not in text
+    assert "for seeds 0 (legs), 0 (mil): " in text  # which seeds each column has
+    assert "(1 per speed and clothing)" in text
     unknown = CliRunner().invoke(app, ["protocol", "--merge", str(old), "-t", "fusion",
                                        "--out", str(tmp_path / "y")])
     assert unknown.exit_code == 2
