@@ -177,7 +177,10 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
     short = missing_runs(parts, columns)
     text = protocol_markdown(
         report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
-        recordings=int(df["recording_sha256"].nunique()), units=len(df),
+        # closed loop: a recording per run (two may be equal, e.g. a robot that never moved);
+        # open loop: parts of the same seeds made the same recordings
+        recordings=len(df) if Loop(first["loop"]) is Loop.CLOSED
+        else int(df["recording_sha256"].nunique()), units=len(df),
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
         part_columns=[[parse_column(c).label for c in p.state.get("columns", [])]
                       for p in parts],
