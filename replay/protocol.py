@@ -608,6 +608,13 @@ def seeds_of(parts: Sequence[tuple[int, int]]) -> list[int]:
     return sorted(s for first, n in parts for s in range(first, first + n))
 
 
+def seeds_per_column(parts: Sequence[tuple[int, int]], labels: Sequence[Sequence[str]],
+                     columns: Sequence[Column]) -> list[list[int]]:
+    """Per column, the seeds of the parts (seed, runs) whose column labels include it."""
+    return [seeds_of([p for p, own in zip(parts, labels, strict=True) if c.label in own])
+            for c in columns]
+
+
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
                       columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
@@ -626,8 +633,7 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
         f" -t '{c.spec()}'" for c in columns)
     if parts:
         labels = [list(c) for c in part_columns] or [[c.label for c in columns]] * len(parts)
-        per_column = [seeds_of([p for p, own in zip(parts, labels, strict=True) if c.label in own])
-                      for c in columns] or [seeds_of(parts)]
+        per_column = seeds_per_column(parts, labels, columns) or [seeds_of(parts)]
         runs = min(len(s) for s in per_column)
         full = all(s == list(range(PAPER_RUNS)) for s in per_column) and duration_s is None
         split = any(own != labels[0] for own in labels)

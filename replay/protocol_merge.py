@@ -32,6 +32,7 @@ from replay.protocol import (
     parse_column,
     protocol_markdown,
     seeds_of,
+    seeds_per_column,
 )
 
 #: The settings every part must share (from each part's manifest ``protocol`` block).
@@ -86,6 +87,16 @@ def read_part(part: str | Path) -> Part:
     return Part(path, man, state, rows, hashlib.sha256(path.read_bytes()).hexdigest())
 
 
+def part_labels(part: Part) -> list[str]:
+    """The labels of a part's columns, in its protocol's order."""
+    return [parse_column(s).label for s in part.state.get("columns", [])]
+
+
+def units_per_column(part: Part) -> int:
+    """How many units its protocol made for each of its columns."""
+    return int(part.state.get("units") or 0) // max(1, len(part.state.get("columns", [])))
+
+
 def check_parts(parts: Sequence[Part]) -> list[Column]:
     """The columns of the merge, in order; a ConfigError names the first part that does not
     belong with the others."""
@@ -121,17 +132,16 @@ def only_columns(parts: Sequence[Part], labels: Sequence[str]) -> list[Part]:
     left out of the parts made before, and merged from a part that ran it again."""
     import dataclasses
 
-    have = {parse_column(s).label for p in parts for s in p.state.get("columns", [])}
+    have = {label for p in parts for label in part_labels(p)}
     unknown = [label for label in labels if label not in have]
     if unknown:
         raise ConfigError(f"-t {unknown[0]!r}: no such column in the parts (they have: "
                           f"{', '.join(sorted(have))})", path=parts[0].path if parts else None)
     out = []
     for p in parts:
-        specs = p.state.get("columns", [])
-        kept = [s for s in specs if parse_column(s).label in labels]
-        per_column = int(p.state.get("units") or 0) // max(1, len(specs))
-        state = {**p.state, "columns": kept, "units": per_column * len(kept)}
+        kept = [s for s, label in zip(p.state.get("columns", []), part_labels(p), strict=True)
+                if label in labels]
+        state = {**p.state, "columns": kept, "units": units_per_column(p) * len(kept)}
         rows = p.rows[p.rows["tracker"].isin(labels)].reset_index(drop=True)
         out.append(dataclasses.replace(p, state=state, rows=rows))
     return [p for p in out if p.state["columns"]]
@@ -182,13 +192,10 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
         recordings=len(df) if Loop(first["loop"]) is Loop.CLOSED
         else int(df["recording_sha256"].nunique()), units=len(df),
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
-        part_columns=[[parse_column(c).label for c in p.state.get("columns", [])]
-                      for p in parts],
+        part_columns=[part_labels(p) for p in parts],
         notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short
         else [])
-    owned = [{parse_column(c).label for c in p.state.get("columns", [])} for p in parts]
-    per_column = [seeds_of([ps for ps, o in zip(part_seeds, owned, strict=True) if c.label in o])
-                  for c in columns]
+    per_column = seeds_per_column(part_seeds, [part_labels(p) for p in parts], columns)
     seeds = sorted(set(seeds_of(part_seeds)))
     full = all(s == list(range(PAPER_RUNS)) for s in per_column) and \
         first.get("duration_s") is None and not short
@@ -213,10 +220,9 @@ def missing_runs(parts: Sequence[Part], columns: Sequence[Column]) -> list[str]:
     than its protocol made units for (a unit that failed leaves no row)."""
     out = []
     for part in parts:
-        per_column = int(part.state.get("units") or 0) // max(1, len(part.state.get(
-            "columns", [])))
+        per_column = units_per_column(part)
         counts = part.rows["tracker"].value_counts()
-        own = {parse_column(s).label for s in part.state.get("columns", [])}
+        own = part_labels(part)
         out += [f"{c.label}: {int(counts.get(c.label, 0))} of {per_column} in {part.path}"
                 for c in columns if c.label in own and int(counts.get(c.label, 0)) < per_column]
     return out

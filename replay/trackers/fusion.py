@@ -282,14 +282,20 @@ class FusionTracker:
         speed = float(np.hypot(*v))
         return v / speed if speed >= self._cfg.walking_speed_mps else None
 
-    def _stride_axis(self) -> FloatArray | None:
-        """The line along which the target's legs last parted (laser frame, unit; its sign
+    def _recent_stride(self) -> FloatArray | None:
+        """The line along which the target's legs last parted (world frame, unit; its sign
         means nothing), if seen in the last ``stride_memory_s``: it turns with the body at a
         corner, before the filter's velocity does, so the legs stay a pair through the turn."""
         if self._stride is None or \
                 self._stamp_ns - self._stride_ns > round(self._cfg.stride_memory_s * 1e9):
             return None
-        return np.asarray(self._rotation().T @ self._stride, dtype=np.float64)
+        return self._stride
+
+    def _stride_axis(self) -> FloatArray | None:
+        """``_recent_stride`` in the laser frame."""
+        stride = self._recent_stride()
+        return None if stride is None else np.asarray(self._rotation().T @ stride,
+                                                      dtype=np.float64)
 
     def _remember_stride(self, found: Detections, j: int) -> None:
         """Keep the stride of the pair that measured the target, when its legs are at least
@@ -507,7 +513,7 @@ class FusionTracker:
 
     def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
         """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along
-        its heading or its last stride (``_stride_axis``) and ``leg_lateral_m`` across it (legs
+        its heading or its last stride (``_recent_stride``) and ``leg_lateral_m`` across it (legs
         part along the way one faces), else within ``spawn_still_m``."""
         cfg = self._cfg
         rel = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self._target.position
@@ -516,8 +522,9 @@ class FusionTracker:
         if speed < cfg.walking_speed_mps:
             return np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
         axes = [(v / speed, cfg.leg_lateral_m)]
-        if self._stride_axis() is not None and self._stride is not None:
-            axes.append((self._stride, cfg.stride_lateral_m))
+        stride = self._recent_stride()
+        if stride is not None:
+            axes.append((stride, cfg.stride_lateral_m))
         out = np.zeros(len(rel), dtype=bool)
         for h, lateral in axes:
             along = np.abs(rel @ h)

@@ -128,9 +128,10 @@ def _claim(cents: FloatArray, sizes: FloatArray, free: npt.NDArray[np.bool_], ii
                        / (w_i + w_j)[:, None]])
     r = means - xy
     s_one = s + single_var_m2 * np.eye(2)
+    d2 = _d2(r, s)
+    inside = np.flatnonzero(d2 <= gate)  # the gate is the motion gate, for every option
     cost = np.concatenate([_d2(r[:len(singles)], s_one) + math.log(np.linalg.det(s_one)),
-                           _d2(r[len(singles):], s) + math.log(np.linalg.det(s))])
-    inside = np.flatnonzero(_d2(r, s) <= gate)  # the gate is the motion gate, for every option
+                           d2[len(singles):] + math.log(np.linalg.det(s))])
     if not len(inside):
         return None
     k = int(inside[np.argmin(cost[inside])])
