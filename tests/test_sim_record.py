@@ -179,3 +179,22 @@ def test_a_suite_recording_lasts_as_long_as_its_run(tmp_path: Path) -> None:
     info = recording_info(simulate(sc, tmp_path, duration_s=0.5).path, FramesConfig())
     assert 0 < info.duration_s < 2.0
     assert {t.name: t.rate_hz for t in info.topics}["/scan_raw"] == pytest.approx(10.0, rel=0.3)
+
+
+def test_other_people_keep_their_truth_id_as_people_come_and_go(tmp_path: Path) -> None:
+    # the others' truth is a PoseArray whose index is the person's id: a person who enters late
+    # must not take the index of one already there (it did: CLEAR MOT then counted a switch
+    # between two different people)
+    base = _scenario("ids")
+    late, early = (dataclasses.replace(base.people[0], route=route, start_s=start,
+                                       hide_before_start=True)
+                   for route, start in ((((2.0, -0.9), (2.0, 0.9)), 0.3),
+                                        (((3.0, 0.9), (3.0, -0.9)), 0.0)))
+    sc = dataclasses.replace(base, people=(late, early), camera=dataclasses.replace(
+        base.camera, enabled=False))
+    with open_frames(simulate(sc, tmp_path, duration_s=0.6).path, FramesConfig()) as frames:
+        seen = [dict(zip(f.truth.others_ids, f.truth.others_xy_m[:, 0].round(1), strict=True))
+                for f in frames if f.truth is not None]
+    assert seen[0] == {"#1": 3.0}  # only the early person, under its own index
+    assert seen[-1] == {"#0": 2.0, "#1": 3.0}
+    assert all(v.get("#1") == 3.0 for v in seen)

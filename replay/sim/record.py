@@ -211,8 +211,9 @@ class Simulation:
 
     def pose_people(self, t_s: float) -> tuple[tuple[float, float, float],
                                                list[tuple[float, float, float]]]:
-        """Place everyone at ``t_s``; returns truth (x, y, heading) of the target and the others
-        still in the scene."""
+        """Place everyone at ``t_s``; returns truth (x, y, heading) of the target and of every
+        other person in the scenario's order, NaN for one not in the scene: a PoseArray's index
+        is the person's id (``replay.truth``), so it must not shift as people come and go."""
         if self._posed_at == t_s:
             return self._truth
         target = self.target.pose_at(self.plan.target, t_s)
@@ -220,6 +221,7 @@ class Simulation:
         for walk, body in zip(self.plan.people, self.others, strict=True):
             if not walk.visible(t_s):
                 body.hide()
+                others.append((math.nan, math.nan, math.nan))
                 continue
             others.append(body.pose_at(walk, t_s))
         self._posed_at, self._truth = t_s, (target, others)

@@ -187,9 +187,10 @@ class Person:
 
     ``start_s`` is when the person starts walking (before that they stand at the first
     waypoint); a distractor may instead be timed by the target's progress (``meet``). A
-    distractor whose ``hide_at_end`` is true leaves the scene at its last waypoint (and
-    ``/ground_truth/others``), one whose ``hide_before_start`` is true enters it only when it
-    starts walking; the target always stays. ``speeds`` change the speed along the route.
+    distractor whose ``hide_at_end`` is true leaves the scene at its last waypoint (its pose in
+    ``/ground_truth/others``, whose index is its id, is then NaN), one whose
+    ``hide_before_start`` is true enters it only when it starts walking; the target always
+    stays. ``speeds`` change the speed along the route.
     """
 
     route: tuple[XY, ...] = ()
