@@ -147,6 +147,18 @@ def only_columns(parts: Sequence[Part], labels: Sequence[str]) -> list[Part]:
     return [p for p in out if p.state["columns"]]
 
 
+def merged_renderers(parts: Sequence[Part], recordings: int) -> dict[str, int]:
+    """Recordings per camera renderer of a merge. The parts' own counts are of the recordings
+    each part made, which parts of the same seeds share (open loop) and a part cut to fewer
+    columns still counts; so with one renderer throughout it is the merge's ``recordings``,
+    and only a mix of renderers falls back to the parts' sums."""
+    out: dict[str, int] = {}
+    for p in parts:
+        for k, v in (p.state.get("renderers") or {}).items():
+            out[k] = out.get(k, 0) + int(v)
+    return {k: recordings for k in out} if len(out) == 1 else out
+
+
 def merged_rows(parts_in: Sequence[str | Path], labels: Sequence[str] | None = None
                 ) -> tuple[list[Part], list[Column], Any]:
     """The parts read and checked (only the columns ``labels``, when given), the merge's
@@ -180,17 +192,15 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
     write_report(report, out / REPORT_DIR)
     first = parts[0].state
     part_seeds = [(int(p.state["seed"]), int(p.state["runs"])) for p in parts]
-    renderers: dict[str, int] = {}
-    for p in parts:
-        for k, v in (p.state.get("renderers") or {}).items():
-            renderers[k] = renderers.get(k, 0) + int(v)
+    # closed loop: a recording per run (two may be equal, e.g. a robot that never moved);
+    # open loop: parts of the same seeds made the same recordings
+    n_recordings = len(df) if Loop(first["loop"]) is Loop.CLOSED \
+        else int(df["recording_sha256"].nunique())
+    renderers = merged_renderers(parts, n_recordings)
     short = missing_runs(parts, columns)
     text = protocol_markdown(
         report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
-        # closed loop: a recording per run (two may be equal, e.g. a robot that never moved);
-        # open loop: parts of the same seeds made the same recordings
-        recordings=len(df) if Loop(first["loop"]) is Loop.CLOSED
-        else int(df["recording_sha256"].nunique()), units=len(df),
+        recordings=n_recordings, units=len(df),
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
         part_columns=[part_labels(p) for p in parts],
         notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short

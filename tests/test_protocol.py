@@ -254,6 +254,7 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     text = (tmp_path / "m" / "protocol.md").read_text()
     assert "Merged by `replay protocol --merge` from 2 parts" in text
     assert "for seeds 0, 1: 8 recordings" in text
+    assert "Camera renderer: tiny (8 recordings)." in text
     assert "reduced protocol" in text  # 2 seeds of 50
     one = (whole / "protocol.md").read_text().splitlines()
     assert text.splitlines()[3:] == one[3:]  # the same table, intervals and causes included
@@ -305,6 +306,7 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     text = (tmp_path / "both" / "protocol.md").read_text()
     assert "Missing" not in text
     assert "for seeds 0 (legs), 0 (mil): " in text  # which seeds each column has
+    assert "Camera renderer: tiny (4 recordings)." in text  # the two parts share them
     assert "(1 per speed and clothing)" in text
     unknown = CliRunner().invoke(app, ["protocol", "--merge", str(old), "-t", "fusion",
                                        "--out", str(tmp_path / "y")])
