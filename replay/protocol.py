@@ -615,6 +615,12 @@ def seeds_per_column(parts: Sequence[tuple[int, int]], labels: Sequence[Sequence
             for c in columns]
 
 
+def full_scale(per_column: Sequence[Sequence[int]], duration_s: float | None) -> bool:
+    """Whether merged parts are the paper's whole protocol: every column has seeds 0 to
+    PAPER_RUNS - 1, over the whole route."""
+    return all(list(s) == list(range(PAPER_RUNS)) for s in per_column) and duration_s is None
+
+
 def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, seed: int,
                       recordings: int, units: int, loop: Loop | str = Loop.OPEN,
                       columns: Sequence[Column] = (), renderers: Mapping[str, int] | None = None,
@@ -635,7 +641,7 @@ def protocol_markdown(table_md: str, *, runs: int, duration_s: float | None, see
         labels = [list(c) for c in part_columns] or [[c.label for c in columns]] * len(parts)
         per_column = seeds_per_column(parts, labels, columns) or [seeds_of(parts)]
         runs = min(len(s) for s in per_column)
-        full = all(s == list(range(PAPER_RUNS)) for s in per_column) and duration_s is None
+        full = full_scale(per_column, duration_s)
         split = any(own != labels[0] for own in labels)
         ranges = ", ".join((f"{first}-{first + n - 1}" if n > 1 else f"{first}")
                            + (f" ({', '.join(own)})" if split else "")

@@ -23,12 +23,12 @@ from typing import Any
 from replay.atomic import atomic_write_text
 from replay.errors import ConfigError, OutputError
 from replay.protocol import (
-    PAPER_RUNS,
     PROTOCOL_FILE,
     REPORT_DIR,
     RESULTS_FILE,
     Column,
     Loop,
+    full_scale,
     parse_column,
     protocol_markdown,
     seeds_of,
@@ -198,17 +198,17 @@ def merge_protocols(parts_in: Sequence[str | Path], out_dir: str | Path,
         else int(df["recording_sha256"].nunique())
     renderers = merged_renderers(parts, n_recordings)
     short = missing_runs(parts, columns)
+    own_labels = [part_labels(p) for p in parts]
     text = protocol_markdown(
         report.markdown(), runs=0, duration_s=first.get("duration_s"), seed=0,
         recordings=n_recordings, units=len(df),
         loop=Loop(first["loop"]), columns=columns, renderers=renderers, parts=part_seeds,
-        part_columns=[part_labels(p) for p in parts],
+        part_columns=own_labels,
         notes=[f"Missing (units that failed in their part): {'; '.join(short)}."] if short
         else [])
-    per_column = seeds_per_column(part_seeds, [part_labels(p) for p in parts], columns)
     seeds = sorted(set(seeds_of(part_seeds)))
-    full = all(s == list(range(PAPER_RUNS)) for s in per_column) and \
-        first.get("duration_s") is None and not short
+    full = full_scale(seeds_per_column(part_seeds, own_labels, columns),
+                      first.get("duration_s")) and not short
     totals = {k: sum(p.state.get(k) or 0 for p in parts)
               for k in ("recordings", "units", "simulated_s")}
     state = {**first, **totals, "seed": min(seeds), "runs": len(seeds), "seeds": seeds,
