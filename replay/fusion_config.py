@@ -21,6 +21,10 @@ The turning rules (``stride_min_m``, ``stride_memory_s``, ``stride_lateral_m``,
 ``single_leg_std_m``, and the camera veto only beside another person) were set the same way:
 physical values, checked on seed 0 of the hard suite and those 8 paper recordings, then
 measured on the seed-1 holdout and on protocol seeds not looked at (docs/fusion.md).
+``isolation_walked_m``, ``stood_s`` and ``reacquire_own_leg`` (who counts as someone near the
+target, and ending an occlusion on its own leg when no one is) were set from the failures of
+seed 0 (a turn through the lab door, sitting down) with physical values, then measured on
+seeds 1 and 3 (``benchmarks/fusion_sweep/hard_suite.md``).
 """
 
 from __future__ import annotations
@@ -110,6 +114,16 @@ class FusionConfig:
     s_refresh_rate: float = 0.1
     #: Isolated: no other person track nearer the target than this (m).
     isolation_m: float = 1.0
+    #: ... not counting a track that has stood: older than ``stood_s`` and never measured
+    #: this far from where it started (m). A door frame, a chair leg or a wall end that the
+    #: leg classifier takes for a leg stays put. 0 counts every track.
+    isolation_walked_m: float = 0.5
+    #: (s) A newer track counts whatever it walked: a person may start beside the target, or
+    #: be measured by one planted leg for a few scans.
+    stood_s: float = 1.0
+    #: While occluded with no one near, the target's own leg detection (the association's,
+    #: inside the gate) is taken back without asking rho or the camera, as while tracking.
+    reacquire_own_leg: bool = True
     #: A candidate whose rho is otherwise not asked (on the target's own leg detection; on a
     #: held still target's while another track is near) is refused when its camera terms
     #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 30.37, when n7 = 1 (its C_p
@@ -224,6 +238,8 @@ class FusionConfig:
         _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
+        _check(self.isolation_walked_m >= 0 and self.stood_s >= 0,
+               "isolation_walked_m and stood_s must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")
         _check(0 < self.gate_p < 1 and 0 < self.track_gate_p < 1, "gate_p must be in (0, 1)")
         _check(self.accel_std_mps2 > 0 and self.meas_std_m > 0, "noise must be > 0")

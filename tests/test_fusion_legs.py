@@ -214,35 +214,96 @@ def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> No
         assert any(distance(t.xy_m, beside_l) < 0.3 for t in others)
 
 
-def test_the_camera_vetoes_the_target_s_own_leg_detection_only_beside_someone(rig: Rig) -> None:
-    # From frame 12 the person's colours are swapped (BGR -> RGB): C_p no longer looks like S
-    frames = make_frames(Scene(n_frames=24))
-    swapped = []
+def swapped_colours(frames: list[Frame], start: int) -> list[Frame]:
+    """``frames`` with the person's colours swapped (BGR -> RGB) from frame ``start`` on: C_p
+    no longer looks like S."""
+    out = []
     for f in frames:
-        if f.index >= 12:
+        if f.index >= start:
             assert f.image is not None
             img = f.image.bgr[..., ::-1].copy()
             f = dataclasses.replace(f, image=dataclasses.replace(
                 f.image, decoder=lambda im=img: im))
-        swapped.append(f)
-    # alone, its own leg detection in the gate is the target whatever the camera says
-    assert all(s.state is State.TRACKING for s in run(swapped, rig))
-    # with another person 0.9 m beside it (within isolation_m 1.0) the camera tells them apart
+        out.append(f)
+    return out
+
+
+def beside_steps(frames: list[Frame], rig: Rig, start: int, walked_m: float,
+                 *overrides: str) -> list[TrackStep]:
+    """fusion's steps with, from frame ``start`` on, another track 0.9 m beside the target
+    (within isolation_m 1.0) that is 2 s old and has walked ``walked_m``."""
     t = create("fusion")
-    t.reset(rig, FusionConfig())
+    t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
     assert isinstance(t, FusionTracker)
     steps = []
-    for f in swapped:
-        if f.index >= 12:
+    for f in frames:
+        if f.index >= start:
             beside = t._target.position + np.array([0.0, 0.9])
-            t._others = [Track(99, CvState.start(beside, 0.12, 0.1), f.stamp_ns, hits=10)]
+            t._others = [Track(99, CvState.start(beside, 0.12, 0.1), f.stamp_ns, hits=10,
+                               origin=(float(beside[0]), float(beside[1])), walked_m=walked_m,
+                               born_ns=f.stamp_ns - 2_000_000_000)]
         steps.append(t.step(f))
+    return steps
+
+
+def test_the_camera_vetoes_the_target_s_own_leg_detection_only_beside_someone(rig: Rig) -> None:
+    swapped = swapped_colours(make_frames(Scene(n_frames=24)), 12)
+    # alone, its own leg detection in the gate is the target whatever the camera says
+    assert all(s.state is State.TRACKING for s in run(swapped, rig))
+    # beside a person who has walked there, the camera tells them apart
+    steps = beside_steps(swapped, rig, 12, 1.0)
     assert all(s.state is State.TRACKING for s in steps[:12])
     assert all(s.state is not State.TRACKING for s in steps[12:])
     assert all(s.chosen_terms is None or s.chosen_terms.terms[7] > 0 for s in steps[12:])
     # with the veto out of reach the legs alone keep it
     steps = run(swapped, rig, "fusion.camera_veto=1000")
     assert all(s.state is State.TRACKING for s in steps)
+
+
+def test_a_track_that_has_stood_for_a_second_is_no_one_beside_the_target(rig: Rig) -> None:
+    # a door frame or a chair leg the leg classifier took for a leg: 2 s old, walked 0.2 m
+    swapped = swapped_colours(make_frames(Scene(n_frames=24)), 12)
+    assert all(s.state is State.TRACKING for s in beside_steps(swapped, rig, 12, 0.2))
+    # counted again when the rule is off (isolation_walked_m = 0) ...
+    steps = beside_steps(swapped, rig, 12, 0.2, "fusion.isolation_walked_m=0")
+    assert all(s.state is not State.TRACKING for s in steps[12:])
+    # ... and while it is younger than stood_s (a person may start beside the target)
+    steps = beside_steps(swapped, rig, 12, 0.2, "fusion.stood_s=3")
+    assert all(s.state is not State.TRACKING for s in steps[12:])
+
+
+def test_a_track_walks_the_farthest_it_has_been_measured_from_its_start() -> None:
+    t = Track(5, CvState.start((1.0, 2.0), 0.1, 0.1), 0, origin=(1.0, 2.0), born_ns=0)
+    # 0.3, 0.4 from the start: 0.5 m
+    t = t.measured(CvState.start((1.3, 2.4), 0.1, 0.1), 100)
+    assert (t.walked_m, t.hits, t.last_seen_ns) == (pytest.approx(0.5), 2, 100)
+    # back to 0.1 m from the start: still 0.5, the largest so far
+    t = t.measured(CvState.start((1.1, 2.0), 0.1, 0.1), 200)
+    assert (t.walked_m, t.hits, t.origin) == (pytest.approx(0.5), 3, (1.0, 2.0))
+
+
+def test_alone_the_target_s_own_leg_ends_an_occlusion_whatever_the_camera_says(
+        rig: Rig) -> None:
+    # colours swapped from frame 12, and the legs gone from the scan in frames 12-14
+    frames = []
+    for f in swapped_colours(make_frames(Scene(n_frames=24)), 12):
+        if 12 <= f.index <= 14:
+            r = f.scan.ranges_m.copy()
+            r[r < 3.0] = np.nan  # the legs are the only returns nearer than the far wall
+            f = dataclasses.replace(f, scan=dataclasses.replace(f.scan, ranges_m=r))
+        frames.append(f)
+    steps = run(frames, rig)
+    assert all(s.state is State.TRACKING for s in steps[:12])
+    assert all(s.state is State.OCCLUDED for s in steps[12:15])
+    assert all(s.state is State.TRACKING for s in steps[15:])
+    for s, f in zip(steps[15:], frames[15:], strict=True):
+        assert f.truth is not None
+        assert f.truth.target_xy_m is not None
+        assert s.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.3
+    # without the rule the camera must match, and it does not: the occlusion never ends
+    steps = run(frames, rig, "fusion.reacquire_own_leg=false")
+    assert all(s.state is not State.TRACKING for s in steps[12:])
 
 
 def test_a_pair_about_the_prediction_beats_the_leg_nearer_it() -> None:

@@ -37,7 +37,7 @@ and the terms of rho at the chosen point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -423,7 +423,9 @@ class FusionTracker:
         candidate on the target's associated leg detection (the gate, the association and the
         leg classifier have spoken), nor, while the target stands still, of one on any
         unowned detection within ``hold_radius_m`` of the prediction; while occluded the laser
-        is not asked either, but the camera must match. Lost, both are asked.
+        is not asked either, but the camera must match, unless no one is near and
+        ``reacquire_own_leg`` (a person turning through a door close to the robot may not look
+        like S for seconds). Lost, both are asked.
         """
         cfg = self._cfg
         why = np.zeros(len(cand_w), dtype=np.int64)
@@ -445,17 +447,22 @@ class FusionTracker:
             far = self._target.mahalanobis2(dets, cfg.meas_std_m) > self._gate_chi2
             outside |= np.append(far, False)[near]
         waive = ((mine & self._legs) | hold) & (was != State.LOST)
-        appearance = (rho >= cfg.theta) & ~(waive & (was == State.TRACKING))
+        isolated = self._isolated()
+        # Trusted without rho: the target's own leg while tracking, and, with
+        # ``reacquire_own_leg``, while occluded with no one near.
+        trusted = waive & ((was == State.TRACKING) | (
+            cfg.reacquire_own_leg and was == State.OCCLUDED and isolated))
+        appearance = (rho >= cfg.theta) & ~trusted
         # The camera may still veto a waived candidate while someone else is near: there it
         # tells the target from the other person. Alone, the target's own leg detection in
         # the gate is the target, and the camera, which sees only part of a near or turning
         # person, would only lose it.
         veto = (scored.terms[:, 6] + scored.terms[:, 7]) >= cfg.camera_veto
-        appearance |= veto & waive & (not self._isolated())
+        appearance |= veto & waive & (not isolated)
         laser_bad = (laser >= cfg.theta) & ~waive
         if was != State.TRACKING:
             laser_bad |= (laser >= cfg.reacquire_theta) & ~waive
-            look = ~(outside | other | laser_bad | no_person) & scored.boxes.valid
+            look = ~(outside | other | laser_bad | no_person | trusted) & scored.boxes.valid
             if self._hs is not None and self._s_hist is not None and look.any():
                 rows = self._hs.hists(scored.boxes.xywh[look])
                 appearance[np.flatnonzero(look)] |= corr_rows(rows, self._s_hist) < \
@@ -473,10 +480,9 @@ class FusionTracker:
                                             max_pos_std_m=cfg.max_pos_std_m,
                                             max_speed_mps=cfg.max_speed_mps)
         self._others = [
-            Track(t.track_id, t.state.predict(dt, cfg.accel_std_mps2,
-                                              max_pos_std_m=cfg.max_pos_std_m,
-                                              max_speed_mps=cfg.max_speed_mps),
-                  t.last_seen_ns, t.hits)
+            replace(t, state=t.state.predict(dt, cfg.accel_std_mps2,
+                                             max_pos_std_m=cfg.max_pos_std_m,
+                                             max_speed_mps=cfg.max_speed_mps))
             for t in self._others
         ]
 
@@ -495,8 +501,7 @@ class FusionTracker:
         for i, t in enumerate(self._others, start=1):
             j = pairs.get(i)
             if j is not None and j not in used:
-                t = Track(t.track_id, t.state.update(dets[j], cfg.meas_std_m), stamp_ns,
-                          t.hits + 1)
+                t = t.measured(t.state.update(dets[j], cfg.meas_std_m), stamp_ns)
             elif (stamp_ns - t.last_seen_ns) / 1e9 > cfg.track_max_coast_s:
                 continue
             if used and float(np.hypot(*(t.state.position - here))) < cfg.absorb_m and \
@@ -506,9 +511,7 @@ class FusionTracker:
         mine = self._near_target(dets)
         for j in range(len(dets)):
             if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
-                out.append(Track(self._next_id, CvState.start(dets[j], cfg.meas_std_m,
-                                                              cfg.init_vel_std_mps), stamp_ns))
-                self._next_id += 1
+                out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
 
     def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
@@ -532,13 +535,31 @@ class FusionTracker:
             out |= (along <= cfg.spawn_clear_m) & (across <= lateral)
         return out
 
+    def _new_track(self, xy: FloatArray, stamp_ns: int) -> Track:
+        """A person track started on a detection at ``xy`` (world frame), with the next id."""
+        cfg = self._cfg
+        t = Track(self._next_id, CvState.start(xy, cfg.meas_std_m, cfg.init_vel_std_mps),
+                  stamp_ns, origin=(float(xy[0]), float(xy[1])), born_ns=stamp_ns)
+        self._next_id += 1
+        return t
+
     def _isolated(self) -> bool:
         """No other person track seen in the last ``track_max_coast_s`` within
-        ``isolation_m``."""
+        ``isolation_m``, unless it has stood (``_stood``): a door frame or a chair leg near
+        the target is no one to tell it from."""
+        cfg = self._cfg
         here = self._target.position
-        recent = self._stamp_ns - round(self._cfg.track_max_coast_s * 1e9)
-        return all(float(np.hypot(*(t.state.position - here))) >= self._cfg.isolation_m
-                   for t in self._others if t.last_seen_ns >= recent)
+        recent = self._stamp_ns - round(cfg.track_max_coast_s * 1e9)
+        return all(float(np.hypot(*(t.state.position - here))) >= cfg.isolation_m
+                   for t in self._others if t.last_seen_ns >= recent and not self._stood(t))
+
+    def _stood(self, t: Track) -> bool:
+        """Whether track ``t`` is older than ``stood_s`` and has not walked
+        ``isolation_walked_m`` from where it started: a walking person's leg stands still
+        for about half a stride, never for a second."""
+        cfg = self._cfg
+        return self._stamp_ns - t.born_ns >= round(cfg.stood_s * 1e9) and \
+            t.walked_m < cfg.isolation_walked_m
 
     def _tracks(self) -> tuple[PersonTrack, ...]:
         rot_t = self._rotation().T
@@ -637,9 +658,7 @@ class FusionTracker:
         self._others = []
         self._next_id = TARGET_ID + 1
         for xy in dets[free]:
-            self._others.append(Track(self._next_id, CvState.start(
-                xy, cfg.meas_std_m, cfg.init_vel_std_mps), frame.stamp_ns))
-            self._next_id += 1
+            self._others.append(self._new_track(xy, frame.stamp_ns))
         self._state = State.TRACKING
         n1, n2, n3, n4, n5 = (float(v) for v in self._ref.n[0])
         return TrackStep(

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -27,12 +27,27 @@ FORBIDDEN = 1e9
 
 @dataclass(frozen=True, eq=False)
 class Track:
-    """One person: an id, a filter, and when it was last seen."""
+    """One person: an id, a filter, when it was last seen, and how far it has walked.
+
+    ``walked_m`` is the largest distance of a measured position from where the track started:
+    a person who walks past gets there, a door frame, a chair leg or a wall end seen as a leg
+    stays where it was (its filter's drift while coasting does not count).
+    """
 
     track_id: int
     state: CvState
     last_seen_ns: int
     hits: int = 1
+    origin: tuple[float, float] | None = None
+    walked_m: float = 0.0
+    born_ns: int = 0
+
+    def measured(self, state: CvState, stamp_ns: int) -> Track:
+        """This track after a measurement: ``state`` updated, seen at ``stamp_ns``."""
+        x, y = (float(v) for v in state.position)
+        ox, oy = self.origin if self.origin is not None else (x, y)
+        return replace(self, state=state, last_seen_ns=stamp_ns, hits=self.hits + 1,
+                       origin=(ox, oy), walked_m=max(self.walked_m, math.hypot(x - ox, y - oy)))
 
 
 def assign(states: list[CvState], dets: FloatArray, meas_std_m: float,
