@@ -171,6 +171,11 @@ def merged_rows(parts_in: Sequence[str | Path], labels: Sequence[str] | None = N
     columns = check_parts(parts)
     df = pd.concat([p.rows for p in parts], ignore_index=True)
     df = df.sort_values(["tracker", "recording"], kind="stable").reset_index(drop=True)
+    if parts and Loop(parts[0].state["loop"]) is Loop.OPEN:
+        # open loop: parts of the same seeds made the same recordings, each in its own folder;
+        # one path per recording, so the report counts each once
+        df["recording_path"] = df.groupby("recording_sha256")["recording_path"].transform(
+            "first")
     return parts, columns, df
 
 

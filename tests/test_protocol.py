@@ -307,6 +307,7 @@ def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     assert "Missing" not in text
     assert "for seeds 0 (legs), 0 (mil): " in text  # which seeds each column has
     assert "Camera renderer: tiny (4 recordings)." in text  # the two parts share them
+    assert "Runs: 4 recordings, 8 tracker runs." in text
     assert "(1 per speed and clothing)" in text
     unknown = CliRunner().invoke(app, ["protocol", "--merge", str(old), "-t", "fusion",
                                        "--out", str(tmp_path / "y")])
