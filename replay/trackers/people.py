@@ -37,17 +37,18 @@ class Track:
     track_id: int
     state: CvState
     last_seen_ns: int
+    #: where and when it started (world frame, m; ns)
+    origin: tuple[float, float]
+    born_ns: int
     hits: int = 1
-    origin: tuple[float, float] | None = None
     walked_m: float = 0.0
-    born_ns: int = 0
 
     def measured(self, state: CvState, stamp_ns: int) -> Track:
         """This track after a measurement: ``state`` updated, seen at ``stamp_ns``."""
         x, y = (float(v) for v in state.position)
-        ox, oy = self.origin if self.origin is not None else (x, y)
+        ox, oy = self.origin
         return replace(self, state=state, last_seen_ns=stamp_ns, hits=self.hits + 1,
-                       origin=(ox, oy), walked_m=max(self.walked_m, math.hypot(x - ox, y - oy)))
+                       walked_m=max(self.walked_m, math.hypot(x - ox, y - oy)))
 
 
 def assign(states: list[CvState], dets: FloatArray, meas_std_m: float,
