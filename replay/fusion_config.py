@@ -21,10 +21,11 @@ The turning rules (``stride_min_m``, ``stride_memory_s``, ``stride_lateral_m``,
 ``single_leg_std_m``, and the camera veto only beside another person) were set the same way:
 physical values, checked on seed 0 of the hard suite and those 8 paper recordings, then
 measured on the seed-1 holdout and on protocol seeds not looked at (docs/fusion.md).
-``isolation_walked_m``, ``stood_s`` and ``reacquire_own_leg`` (who counts as someone near the
-target, and ending an occlusion on its own leg when no one is) were set from the failures of
-seed 0 (a turn through the lab door, sitting down) with physical values, then measured on
-seeds 1 and 3 (``benchmarks/fusion_sweep/hard_suite.md``).
+``isolation_walked_m``, ``stood_s``, ``reacquire_own_leg`` and ``own_leg_radius_m`` (who
+counts as someone near the target, and ending an occlusion on its own leg when no one is) were
+set from the failures of seed 0 (a turn through the lab door, sitting down) and of two
+closed-loop runs with physical values, then measured on seeds 1 and 3
+(``benchmarks/fusion_sweep/hard_suite.md``).
 """
 
 from __future__ import annotations
@@ -124,6 +125,10 @@ class FusionConfig:
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
     reacquire_own_leg: bool = True
+    #: ... only within this distance of the prediction (m): the gate grows while coasting, and
+    #: a leg-like return a metre or two away, once the robot has stopped, is not the target's
+    #: leg coming back. 0.7 is ``leg_merge_m``, the farthest one leg can be from its person.
+    own_leg_radius_m: float = 0.7
     #: A candidate whose rho is otherwise not asked (on the target's own leg detection; on a
     #: held still target's while another track is near) is refused when its camera terms
     #: (lambda_6 n6 + lambda_7 n7) reach this: with lambda_7 = 30.37, when n7 = 1 (its C_p
@@ -238,6 +243,7 @@ class FusionConfig:
         _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
+        _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")
         _check(self.isolation_walked_m >= 0 and self.stood_s >= 0,
                "isolation_walked_m and stood_s must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")

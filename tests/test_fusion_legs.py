@@ -304,6 +304,10 @@ def test_alone_the_target_s_own_leg_ends_an_occlusion_whatever_the_camera_says(
     # without the rule the camera must match, and it does not: the occlusion never ends
     steps = run(frames, rig, "fusion.reacquire_own_leg=false")
     assert all(s.state is not State.TRACKING for s in steps[12:])
+    # nor when the leg must lie nearer the prediction than it does (own_leg_radius_m): a
+    # return farther off, in a gate grown while coasting, is not taken for the target's leg
+    steps = run(frames, rig, "fusion.own_leg_radius_m=0")
+    assert all(s.state is not State.TRACKING for s in steps[12:])
 
 
 def test_a_pair_about_the_prediction_beats_the_leg_nearer_it() -> None:

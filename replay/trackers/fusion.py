@@ -425,7 +425,8 @@ class FusionTracker:
         unowned detection within ``hold_radius_m`` of the prediction; while occluded the laser
         is not asked either, but the camera must match, unless no one is near and
         ``reacquire_own_leg`` (a person turning through a door close to the robot may not look
-        like S for seconds). Lost, both are asked.
+        like S for seconds) and the detection is within ``own_leg_radius_m`` of the
+        prediction. Lost, both are asked.
         """
         cfg = self._cfg
         why = np.zeros(len(cand_w), dtype=np.int64)
@@ -450,8 +451,10 @@ class FusionTracker:
         isolated = self._isolated()
         # Trusted without rho: the target's own leg while tracking, and, with
         # ``reacquire_own_leg``, while occluded with no one near.
-        trusted = waive & ((was == State.TRACKING) | (
-            cfg.reacquire_own_leg and was == State.OCCLUDED and isolated))
+        trusted = waive & (was == State.TRACKING)
+        if cfg.reacquire_own_leg and was == State.OCCLUDED and isolated and len(dets):
+            close = np.hypot(*(dets - self._target.position).T) <= cfg.own_leg_radius_m
+            trusted |= waive & np.append(close, False)[near]
         appearance = (rho >= cfg.theta) & ~trusted
         # The camera may still veto a waived candidate while someone else is near: there it
         # tells the target from the other person. Alone, the target's own leg detection in
