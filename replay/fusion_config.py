@@ -25,7 +25,9 @@ measured on the seed-1 holdout and on protocol seeds not looked at (docs/fusion.
 counts as someone near the target, and ending an occlusion on its own leg when no one is) were
 set from the failures of seed 0 (a turn through the lab door, sitting down) and of two
 closed-loop runs with physical values, then measured on seeds 1 and 3
-(``benchmarks/fusion_sweep/hard_suite.md``).
+(``benchmarks/fusion_sweep/hard_suite.md``). ``confirm_hits`` (M-of-N confirmation: a
+track measured once is dropped at its first miss) was set from a false positive of seed 1 and
+measured on seeds 0, 1 and 3.
 """
 
 from __future__ import annotations
@@ -207,6 +209,10 @@ class FusionConfig:
     absorb_m: float = 0.3
     #: ... and moving with it (relative speed under this, m/s) was on its legs: dropped.
     absorb_rel_mps: float = 0.6
+    #: A track measured fewer times than this is tentative: it is dropped at its first miss
+    #: rather than coasting with a gate grown from its unknown velocity, which let it jump
+    #: onto the next leg that passed (often the target's). 0 or 1: every track coasts.
+    confirm_hits: int = 2
 
     # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
     #: Use it: when the target's first detection is a leg, only leg clusters measure the target,
@@ -260,6 +266,7 @@ class FusionConfig:
                "stride_min_m, stride_memory_s, stride_lateral_m, single_leg_std_m must be >= 0")
         _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0 and self.radial_lateral_m > 0,
                "bad walking/lateral")
+        _check(self.confirm_hits >= 0, "confirm_hits must be >= 0")
         _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,
                    self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
         _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")

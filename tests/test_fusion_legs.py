@@ -356,3 +356,24 @@ def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
         assert s.frame < 25 or not any(distance(t.xy_m, truth) < 0.5
                                        for t in s.tracks if not t.is_target)
 
+
+
+def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:
+    def others_after_a_miss(*overrides: str) -> list[int]:
+        t = create("fusion")
+        t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
+        assert isinstance(t, FusionTracker)
+        t._target = CvState.start((0.0, 0.0), 0.1, 0.1)  # far from both
+        once = Track(7, CvState.start((3.0, 1.0), 0.12, 1.0), 0, origin=(3.0, 1.0), born_ns=0)
+        twice = Track(8, CvState.start((3.0, -1.0), 0.12, 1.0), 0, origin=(3.0, -1.0),
+                      born_ns=0, hits=2)
+        t._others = [once, twice]
+        none = np.zeros((0, 2))
+        t._update_others(100_000_000, none, np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64),
+                         {}, ())
+        return [k.track_id for k in t._others]
+
+    # tentative (one measurement, confirm_hits = 2): dropped, not left to coast with a gate
+    # grown from its unknown velocity; confirmed: coasts
+    assert others_after_a_miss() == [8]
+    assert others_after_a_miss("fusion.confirm_hits=0") == [7, 8]

@@ -491,7 +491,8 @@ class FusionTracker:
 
     def _update_others(self, stamp_ns: int, dets: FloatArray, eligible: npt.NDArray[np.bool_],
                        owner: IntArray, pairs: dict[int, int], used: Any) -> None:
-        """Update matched tracks, start tracks on free eligible clusters, drop the long unseen.
+        """Update matched tracks, start tracks on free eligible clusters, drop the long unseen
+        and the tentative (fewer than ``confirm_hits`` measurements) that missed this scan.
 
         No track starts on the target's other leg (``_near_target``), and a track that comes
         nearer than ``absorb_m`` to a measured target, moving with it (relative speed under
@@ -505,7 +506,8 @@ class FusionTracker:
             j = pairs.get(i)
             if j is not None and j not in used:
                 t = t.measured(t.state.update(dets[j], cfg.meas_std_m), stamp_ns)
-            elif (stamp_ns - t.last_seen_ns) / 1e9 > cfg.track_max_coast_s:
+            elif (stamp_ns - t.last_seen_ns) / 1e9 > cfg.track_max_coast_s or \
+                    t.hits < cfg.confirm_hits:  # unseen too long, or tentative and missed
                 continue
             if used and float(np.hypot(*(t.state.position - here))) < cfg.absorb_m and \
                     float(np.hypot(*(t.state.velocity - v_here))) < cfg.absorb_rel_mps:
