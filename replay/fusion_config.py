@@ -53,6 +53,10 @@ class FusionConfig:
     lrf: LrfImageConfig = field(default_factory=LrfImageConfig)
     #: Initialisation on the nearest object (DESIGN 5.4) and the scan clustering.
     init: InitConfig = field(default_factory=InitConfig)
+    #: (s) With no person-sized detection in alg1's initial sector and range, wait this long
+    #: from the first frame before starting on alg1's nearest object: the first scans may
+    #: miss the person, and the nearest object is then a wall.
+    init_wait_s: float = 1.0
     #: The camera TrackerMIL's parameters (DESIGN 6).
     mil: MilParams = field(default_factory=MilParams)
 
@@ -247,6 +251,7 @@ class FusionConfig:
         _check(0 <= self.person_bottom_m < self.person_top_m, "need 0 <= person_bottom_m < top")
         _check(0 < self.cp_max_share <= 1, "cp_max_share must be in (0, 1]")
         _check(0 < self.init_shrink < 1 and self.init_shrink_tries >= 0, "bad init_shrink")
+        _check(self.init_wait_s >= 0, "init_wait_s must be >= 0")
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
         _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")

@@ -377,3 +377,32 @@ def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:
     # grown from its unknown velocity; confirmed: coasts
     assert others_after_a_miss() == [8]
     assert others_after_a_miss("fusion.confirm_hits=0") == [7, 8]
+
+
+def test_it_waits_for_the_person_rather_than_start_on_a_wall(rig: Rig) -> None:
+    # The first three scans miss the person and see only an object 1 m wide 0.9 m away at
+    # bearings 10..80 deg (no person-sized cluster): alg1's nearest object is that object.
+    frames = []
+    for f in crowd_frames(Crowd(n_frames=8), rig):
+        r = f.scan.ranges_m.copy()
+        a = f.scan.angles
+        if f.index < 3:
+            r[:] = np.nan
+            r[(a >= np.radians(10)) & (a <= np.radians(80))] = 0.9
+        frames.append(dataclasses.replace(f, scan=dataclasses.replace(f.scan, ranges_m=r)))
+    steps = run(frames, rig)
+    assert [s.state for s in steps[:3]] == [State.INIT] * 3  # 0.3 s < init_wait_s = 1 s
+    assert all(s.state is State.TRACKING for s in steps[3:])
+    for s, f in zip(steps[3:], frames[3:], strict=True):
+        assert s.target_xy_m is not None
+        assert f.truth is not None
+        assert f.truth.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.3
+    # without the wait it starts on the object at once
+    first = run(frames, rig, "fusion.init_wait_s=0")[0]
+    truth = frames[0].truth
+    assert first.state is State.TRACKING
+    assert first.target_xy_m is not None
+    assert truth is not None
+    assert truth.target_xy_m is not None
+    assert distance(first.target_xy_m, in_laser(frames[0], rig, truth.target_xy_m)) > 0.5

@@ -173,6 +173,7 @@ class FusionTracker:
         self._target = CvState.start((0.0, 0.0), 1.0, 1.0)
         self._last_seen_ns = 0
         self._stamp_ns = 0
+        self._first_ns: int | None = None  # the first frame's stamp, for init_wait_s
         self._others: list[Track] = []
         self._next_id = TARGET_ID + 1
         self._odom = False
@@ -617,10 +618,13 @@ class FusionTracker:
 
     def _initialise(self, frame: Frame, bgr: ImageArray | None, found: Detections) -> TrackStep:
         """Start on the nearest person detection in alg1's initial sector and range (a leg
-        detection first), else on alg1's nearest object; every other eligible detection starts
-        a track. The target is followed by its legs when its detection is a leg."""
+        detection first), else, once ``init_wait_s`` has passed, on alg1's nearest object;
+        every other eligible detection starts a track. The target is followed by its legs when
+        its detection is a leg."""
         cfg = self._cfg
         self._stamp_ns = frame.stamp_ns
+        if self._first_ns is None:
+            self._first_ns = frame.stamp_ns
         dets_l = found.xy
         rng = np.hypot(dets_l[:, 0], dets_l[:, 1]) if len(found) else np.zeros(0)
         bearing = np.abs(np.arctan2(dets_l[:, 1], dets_l[:, 0])) if len(found) else np.zeros(0)
@@ -634,7 +638,8 @@ class FusionTracker:
         if person >= 0:
             centroid = dets_l[person]
         else:
-            found_c = nearest_object(frame.scan, cfg.init)
+            waited = frame.stamp_ns - self._first_ns >= round(cfg.init_wait_s * 1e9)
+            found_c = nearest_object(frame.scan, cfg.init) if waited else None
             if found_c is None:
                 return TrackStep(frame.index, frame.stamp_ns, State.INIT,
                                  camera_used=self._hs is not None)
