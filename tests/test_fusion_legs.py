@@ -357,7 +357,6 @@ def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
                                        for t in s.tracks if not t.is_target)
 
 
-
 def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:
     def others_after_a_miss(*overrides: str) -> list[int]:
         t = create("fusion")

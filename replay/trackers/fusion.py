@@ -436,10 +436,11 @@ class FusionTracker:
         other = owners[near] > 0
         ok_det = np.append(eligible, False)[near]
         mine = (near >= 0) & (near == assigned)
+        # how far each candidate's detection is from the prediction (inf: on no detection)
+        from_pred = np.append(np.hypot(*(dets - self._target.position).T), np.inf)[near]
         still = float(np.hypot(*self._target.velocity)) < cfg.still_speed_mps
-        if still and was == State.TRACKING and len(dets):
-            held = np.hypot(*(dets - self._target.position).T) <= cfg.hold_radius_m
-            hold = np.append(held, False)[near] & ~other
+        if still and was == State.TRACKING:
+            hold = (from_pred <= cfg.hold_radius_m) & ~other
             ok_det |= hold
         else:
             hold = np.zeros(len(cand_w), dtype=bool)
@@ -451,11 +452,11 @@ class FusionTracker:
         waive = ((mine & self._legs) | hold) & (was != State.LOST)
         isolated = self._isolated()
         # Trusted without rho: the target's own leg while tracking, and, with
-        # ``reacquire_own_leg``, while occluded with no one near.
+        # ``reacquire_own_leg``, while occluded with no one near and within
+        # ``own_leg_radius_m`` of the prediction.
         trusted = waive & (was == State.TRACKING)
-        if cfg.reacquire_own_leg and was == State.OCCLUDED and isolated and len(dets):
-            close = np.hypot(*(dets - self._target.position).T) <= cfg.own_leg_radius_m
-            trusted |= waive & np.append(close, False)[near]
+        if cfg.reacquire_own_leg and was == State.OCCLUDED and isolated:
+            trusted |= waive & (from_pred <= cfg.own_leg_radius_m)
         appearance = (rho >= cfg.theta) & ~trusted
         # The camera may still veto a waived candidate while someone else is near: there it
         # tells the target from the other person. Alone, the target's own leg detection in
