@@ -16,6 +16,7 @@ from replay.errors import ScenarioError
 from replay.sim.motion import Polyline, Walk, follow
 from replay.sim.record import IMAGE, ODOM, SCAN, events
 from replay.sim.scenario import (
+    BODY_BACK_M,
     FIG1E_ROUTE,
     Clothing,
     OutputFormat,
@@ -55,6 +56,9 @@ def test_defaults_are_the_paper_setup() -> None:
         ("[[people]]\nroute = [[0, 0], [1]]\n", "people[0].route[1]: must have 2 numbers"),
         ("[laser]\nbeams = 2.5\n", "laser.beams: must be an integer"),
         ("[robot]\nstart_gap_m = 3.0\n", "robot.start_gap_m: must be in [0.2, 1.8]"),
+        ("[target]\nclothing = 'skirt'\n[robot]\nstart_gap_m = 0.3\n",
+         "robot.start_gap_m: a person in skirt reaches 0.38 m behind the pelvis, so it must be "
+         "at least 0.43, got 0.3"),
         ("[[world.furniture]]\nkind = \"sofa\"\nxy = [0, 0]\n", "world.furniture[0].kind"),
         ("[world]\nwals = []\n", "world.wals: unknown key"),
         ("duration_s = \"long\"\n", "duration_s: must be a finite number"),
@@ -112,6 +116,18 @@ def test_paper_suite_grid_and_seeded_variation() -> None:
     worst = max(math.dist(p, q) for p, q in zip(a.target.route, FIG1E_ROUTE, strict=True))
     assert worst <= 0.15 * math.sqrt(2)
     assert next(iter(suite("paper", runs=2, seed=3))) == a  # deterministic
+
+
+def test_a_paper_run_never_starts_the_person_inside_the_robot() -> None:
+    """Seed 25 draws a 0.21 m gap: the trousers' heels (0.15 m behind the pelvis) are clear of
+    the base, a skirt's hem (0.38 m) would reach into it, so the skirt starts 0.43 m away."""
+    runs = {sc.name: sc for sc in suite("paper", runs=1, seed=25)}
+    trousers, skirt = runs["paper_trousers_v0.5_s025"], runs["paper_skirt_v0.5_s025"]
+    assert trousers.robot.start_gap_m == pytest.approx(0.2113, abs=1e-4)  # the draw, as drawn
+    assert skirt.robot.start_gap_m == pytest.approx(0.38 + 0.05)
+    assert skirt.target.route == trousers.target.route  # the rest of the draw is the same
+    for sc in runs.values():
+        assert sc.robot.start_gap_m - BODY_BACK_M[sc.target.clothing] >= 0.05 - 1e-9
 
 
 def test_walk_with_stops() -> None:

@@ -20,7 +20,7 @@ import numpy as np
 
 from replay.sim.mocap import MOCAP_SCALING, SCALING_PER_M, WalkCycle, slerp
 from replay.sim.motion import Walk
-from replay.sim.scenario import Clothing, Person
+from replay.sim.scenario import BODY_BACK_M, Clothing, Person
 from replay.sim.world import GROUP_COVERED, SimWorld, quiet
 
 #: Link indices (URDF_MAINTAIN_LINK_ORDER) by body part.
@@ -31,7 +31,7 @@ ARMS = (6, 7, 12, 13)
 HANDS = (8, 14)
 #: The skirt at 1.7 m: top radius at the hips, elliptic hem (along, across the walk) at 5 cm.
 SKIRT_TOP_Z_M, SKIRT_HEM_Z_M = 0.92, 0.05
-SKIRT_TOP_R_M, SKIRT_HEM_R_M = (0.19, 0.16), (0.38, 0.28)
+SKIRT_TOP_R_M, SKIRT_HEM_R_M = (0.19, 0.16), (BODY_BACK_M[Clothing.SKIRT], 0.28)
 SKIRT_SEGMENTS = 24
 HIDDEN_XYZ = (500.0, 500.0, -50.0)
 RIGHT_LEG, LEFT_LEG = (3, 4, 5), (9, 10, 11)  # hip, knee, ankle

@@ -42,6 +42,20 @@ class Clothing(enum.StrEnum):
     SKIRT = "skirt"
 
 
+#: How far the body reaches behind the pelvis ground point of a person standing: the heels, or
+#: a skirt's hem (its radius along the walk, ``replay.sim.person``).
+BODY_BACK_M = {Clothing.TROUSERS: 0.15, Clothing.SKIRT: 0.38}
+#: The least room between the robot's front edge and the body at the start.
+START_CLEARANCE_M = 0.05
+
+
+def min_start_gap_m(clothing: Clothing) -> float:
+    """The least ``start_gap_m`` (to the pelvis) that keeps the body clear of the robot: the
+    paper's person stands 20 cm to 1.8 m from the robot, never in it (a skirt at 0.2 m would
+    overlap the base and the laser, which then sees nothing of the person)."""
+    return BODY_BACK_M[clothing] + START_CLEARANCE_M
+
+
 class FurnitureKind(enum.StrEnum):
     TABLE = "table"  # pybullet_data table/table.urdf: four thin legs in the laser plane
     TABLE_SQUARE = "table_square"  # pybullet_data table_square/table_square.urdf
@@ -395,7 +409,8 @@ def vary_scenario(sc: Scenario) -> Scenario:
     rng = np.random.default_rng([sc.seed, 2, zlib.crc32(case_name(sc.name).encode())])
     robot, target, people = sc.robot, sc.target, list(sc.people)
     if v.start_gap_m is not None:
-        robot = dataclasses.replace(robot, start_gap_m=float(rng.uniform(*v.start_gap_m)))
+        gap = max(float(rng.uniform(*v.start_gap_m)), min_start_gap_m(target.clothing))
+        robot = dataclasses.replace(robot, start_gap_m=gap)
     if v.speed_factor is not None:
         k = float(rng.uniform(*v.speed_factor))
         target, people = target.scaled(k), [p.scaled(k) for p in people]
@@ -556,6 +571,11 @@ def _check(sc: Scenario, origin: str | Path) -> None:
         _positive(origin, f"robot.{name}", getattr(r, name))
     if not 0.2 <= r.start_gap_m <= 1.8:
         raise _err(origin, "robot.start_gap_m", f"must be in [0.2, 1.8], got {r.start_gap_m}")
+    least = min_start_gap_m(sc.target.clothing)
+    if r.start_gap_m < least:
+        raise _err(origin, "robot.start_gap_m", f"a person in {sc.target.clothing.value} "
+                   f"reaches {BODY_BACK_M[sc.target.clothing]:g} m behind the pelvis, so it must "
+                   f"be at least {least:g}, got {r.start_gap_m}")
     lz = sc.laser
     if lz.beams < 2:
         raise _err(origin, "laser.beams", f"must be >= 2, got {lz.beams}")

@@ -26,7 +26,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from replay.sim.scenario import Clothing, Colors, Scenario, builtin_names, builtin_scenario
+from replay.sim.scenario import (
+    Clothing,
+    Colors,
+    Scenario,
+    builtin_names,
+    builtin_scenario,
+    min_start_gap_m,
+)
 
 PAPER_SPEEDS_MPS = (0.5, 0.9)
 #: Recordings per hard case when ``runs`` is not given.
@@ -46,7 +53,7 @@ class Suite(enum.StrEnum):
 def paper_variant(base: Scenario, speed_mps: float, clothing: Clothing, seed: int) -> Scenario:
     """One paper run: the base scenario at a speed and clothing, varied by ``seed``."""
     rng = np.random.default_rng([seed, 1])  # a stream apart from the sensor noise's
-    gap = float(rng.uniform(0.2, 1.8))
+    gap = max(float(rng.uniform(0.2, 1.8)), min_start_gap_m(clothing))  # never in the robot
     route = list(base.target.route)
     for i in range(1, len(route) - 1):
         dx, dy = rng.uniform(-ROUTE_JITTER_M, ROUTE_JITTER_M, 2)
