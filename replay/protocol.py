@@ -488,6 +488,10 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
             raise ReplayError(f"no recording was simulated; first error: "
                               f"{sim_errors[0] if sim_errors else 'none'}", path=out)
         units = _units(out, made, cols, cfg, which)
+        # the units of this plan: --status counts these, not the stale ones beside them (a
+        # recording simulated again, another config)
+        state = {**state, "unit_keys": sorted(u.key for u in units)}
+        atomic_write_text(out / STATE_FILE, json.dumps(state, indent=1) + "\n")
         outcomes = _run_units(units, ex, on_start, on_outcome)
     finally:
         if own:
@@ -502,7 +506,8 @@ def run_protocol(out_dir: str | Path, *, runs: int = PAPER_RUNS, duration_s: flo
     df = with_run_fields(df, report.corpus.runs)
     renderers = _renderers(made)
     write_results(df, out / RESULTS_FILE, cfg, {u.name: u.recording_sha256 for u in units},
-                  extra={"protocol": {**{k: v for k, v in state.items() if k != "expected"},
+                  extra={"protocol": {**{k: v for k, v in state.items()
+                                         if k not in ("expected", "unit_keys")},
                                       "renderers": renderers}})
     text = protocol_markdown(report.markdown(), runs=runs, duration_s=duration_s, seed=seed,
                              recordings=len(made), units=len(df), loop=which, columns=cols,
@@ -731,11 +736,16 @@ def protocol_status(out_dir: str | Path) -> ProtocolStatus:
             continue  # stale (another config or run length): the next run makes it again
         markers.append(data)
     rows: list[dict[str, Any]] = []
+    planned = state.get("unit_keys")
+    keys = set(planned) if isinstance(planned, list) else None
     for unit_json in sorted((out / UNITS_DIR).glob(f"*/{UNIT_MARKER}")):
         try:
-            row = json.loads(unit_json.read_text()).get("row")
+            record = json.loads(unit_json.read_text())
         except (OSError, ValueError):
             continue
+        row = record.get("row") if isinstance(record, dict) else None
+        if keys is not None and record.get("key") not in keys:
+            continue  # stale: a unit of a recording made again, or of another config
         if isinstance(row, dict) and row.get("loop", state.get("loop")) == state.get("loop"):
             rows.append(row)
     by_label: dict[str, list[dict[str, Any]]] = {}

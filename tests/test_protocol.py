@@ -95,6 +95,12 @@ def test_status_reads_the_files(tmp_path: Path) -> None:
     missing = CliRunner().invoke(app, ["protocol", "--status", str(tmp_path / "nothing")])
     assert missing.exit_code == 2
     assert "no protocol.json" in missing.output
+    # once the run has planned its units, a unit outside the plan (made before one of its
+    # recordings was simulated again) is stale: not counted, and not in the running mu
+    (tmp_path / "protocol.json").write_text(json.dumps({**state, "unit_keys": ["k1", "k9"]}))
+    st = protocol_status(tmp_path)
+    assert st.units_done == 1
+    assert st.mu == {"alg1": 0.5 * (1 + 10 / 20 - 0)}
 
 
 def test_progress_shows_the_running_mu_on_a_terminal_only() -> None:
