@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -237,6 +238,48 @@ def test_a_killed_batch_resumes_without_recomputing(one_worker, corpus: list[Pat
     again = run_batch(corpus, TRACKERS, ReplayConfig(), out_dir=out,
                       executor=LocalExecutor(2), report=False)
     assert (again.cached, again.computed) == (4, 0)
+
+
+def _group(pgid: int) -> list[int]:
+    """The live processes of a process group (zombies count as gone)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and process_alive(int(stat.parent.name)):
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs procfs")
+def test_sigterm_stops_the_running_workers_too() -> None:
+    """``kill PID`` of a running batch or protocol must not leave its workers computing (they
+    would go on writing units beside a resumed run); here two units that would sleep 120 s."""
+    code = ("import time; from replay.cli import install_stop_handler;"
+            " from replay.batch import LocalExecutor; install_stop_handler();"
+            " [None for _ in LocalExecutor(2).map(time.sleep, [(120,), (120,)])]")
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_group(proc.pid)) < 4:  # itself, the fork server and two workers (at least)
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+            assert time.monotonic() < deadline, "the workers never started"
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)  # the main process only, as `kill PID` does
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert proc.stderr is not None
+        assert "stopped by signal" in proc.stderr.read().decode()
+        gone_by = time.monotonic() + 60
+        while _group(proc.pid) and time.monotonic() < gone_by:
+            time.sleep(0.05)
+        assert _group(proc.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_cli_batch_prints_mu_and_writes_results(one_worker, corpus: list[Path]) -> None:

@@ -51,5 +51,22 @@ for _name in COMMAND_MODULES:
     _mod.register(app)
 
 
+def _stop(signum: int, _frame: object) -> None:
+    """SIGTERM stops a command as Ctrl-C does: its worker processes are terminated, what was
+    finished is kept (a protocol or batch resumes from its cache)."""
+    import sys
+
+    print(f"replay: stopped by signal {signum}; finished work is kept, the same command "
+          f"resumes it", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
+def install_stop_handler() -> None:
+    import signal
+
+    signal.signal(signal.SIGTERM, _stop)
+
+
 def main() -> None:
+    install_stop_handler()
     app()
