@@ -434,7 +434,7 @@ class LocalExecutor:
                     except Exception as err:  # a worker that died (killed, out of memory)
                         yield futures[fut], err
             except (KeyboardInterrupt, SystemExit, GeneratorExit):
-                stop_workers(pool)  # a stop: the running units go with it, not on unseen
+                stop_workers(pool)  # a stop: the running units stop with it
                 raise
             finally:
                 for fut in futures:
@@ -448,11 +448,12 @@ def stop_workers(pool: cf.ProcessPoolExecutor) -> None:
     """Terminate a pool's running workers. Leaving the pool's ``with`` waits for its running
     tasks, so a stopped batch would go on computing (and writing units) after it was told to
     stop; their outputs are written by rename, so a killed unit leaves nothing half-way."""
-    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
         if proc.is_alive():
             proc.terminate()
-    for fut_proc in list((getattr(pool, "_processes", None) or {}).values()):
-        fut_proc.join(timeout=5)
+    for proc in procs:
+        proc.join(timeout=5)
 
 
 def call_in_fresh_process(fn: Callable[..., Any], *args: Any) -> Any:
