@@ -743,9 +743,11 @@ def protocol_status(out_dir: str | Path) -> ProtocolStatus:
             record = json.loads(unit_json.read_text())
         except (OSError, ValueError):
             continue
-        row = record.get("row") if isinstance(record, dict) else None
+        if not isinstance(record, dict):
+            continue
         if keys is not None and record.get("key") not in keys:
             continue  # stale: a unit of a recording made again, or of another config
+        row = record.get("row")
         if isinstance(row, dict) and row.get("loop", state.get("loop")) == state.get("loop"):
             rows.append(row)
     by_label: dict[str, list[dict[str, Any]]] = {}
