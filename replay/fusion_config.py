@@ -128,6 +128,11 @@ class FusionConfig:
     #: (s) A newer track counts whatever it walked: a person may start beside the target, or
     #: be measured by one planted leg for a few scans.
     stood_s: float = 1.0
+    #: A track that has not walked ``isolation_walked_m`` takes no detection within
+    #: ``leg_merge_m`` of the target's prediction farther than this (m) from where it started:
+    #: a door frame's track, its gate grown from an unknown velocity, took the target's other
+    #: leg as the person turned past it (0: no such rule).
+    stood_leash_m: float = 0.3
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
     reacquire_own_leg: bool = True
@@ -209,6 +214,11 @@ class FusionConfig:
     #: ... and while it is slower than ``walking_speed_mps``, within this (m) of it (its
     #: estimate may lag its legs when it slows down).
     spawn_still_m: float = 0.7
+    #: ... and when one leg measured the target, within this (m) of that leg whatever the
+    #: heading: at a corner the first step of the turn lands across the old heading, up to a
+    #: stride from the planted leg, before the filter's velocity or the stride line has
+    #: turned (0: no such rule). A person beside the target was tracked before it got there.
+    spawn_step_m: float = 0.7
     #: A person track nearer than this (m) to the measured target ...
     absorb_m: float = 0.3
     #: ... and moving with it (relative speed under this, m/s) was on its legs: dropped.
@@ -255,8 +265,8 @@ class FusionConfig:
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
         _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")
-        _check(self.isolation_walked_m >= 0 and self.stood_s >= 0,
-               "isolation_walked_m and stood_s must be >= 0")
+        _check(self.isolation_walked_m >= 0 and self.stood_s >= 0 and self.stood_leash_m >= 0,
+               "isolation_walked_m, stood_s and stood_leash_m must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")
         _check(0 < self.gate_p < 1 and 0 < self.track_gate_p < 1, "gate_p must be in (0, 1)")
         _check(self.accel_std_mps2 > 0 and self.meas_std_m > 0, "noise must be > 0")
@@ -272,7 +282,7 @@ class FusionConfig:
         _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0 and self.radial_lateral_m > 0,
                "bad walking/lateral")
         _check(self.confirm_hits >= 0, "confirm_hits must be >= 0")
-        _check(min(self.spawn_clear_m, self.spawn_still_m, self.absorb_m,
+        _check(min(self.spawn_clear_m, self.spawn_still_m, self.spawn_step_m, self.absorb_m,
                    self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
         _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")
         _check(self.cluster_join_m > 0 and self.cluster_window_beams >= 1, "bad clustering")

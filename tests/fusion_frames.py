@@ -124,3 +124,41 @@ class TurningWalker(Walker):
         head = h * self.stride_m * math.sin(2.0 * math.pi * 0.9 * t_s)
         c = np.array(self.xy(t_s))
         return np.stack([c + side + head, c - side - head])
+
+
+@dataclass(frozen=True)
+class SteppingWalker(Walker):
+    """A walker whose feet are planted, as a walking person's are: each lands on a footfall
+    ``step_s`` after the other, half a stride beside the path alternately, and stands there
+    until the other has landed; then it swings to its next footfall. The path turns left by
+    90 degrees at ``corner_s``, so the first step of the turn lands across the old heading,
+    a stride from the foot still planted on the old line. Both feet stand for ``double_s``
+    after a landing; then the one behind lifts and is not seen until it lands (its circle is
+    the planted one's)."""
+
+    corner_s: float = 2.0
+    step_s: float = 0.55
+    hip_m: float = 0.1
+    double_s: float = 0.3
+
+    def xy(self, t_s: float) -> tuple[float, float]:
+        v = math.hypot(*self.velocity_mps)
+        x0, y0 = self.start_xy_m
+        if t_s <= self.corner_s:
+            return (x0 + v * t_s, y0)
+        return (x0 + v * self.corner_s, y0 + v * (t_s - self.corner_s))
+
+    def _footfall(self, k: int) -> np.ndarray:
+        """Where step ``k`` lands: the path half a step ahead of its landing, beside it."""
+        t = (k + 0.5) * self.step_s
+        c = np.array(self.xy(t))
+        ahead = np.array(self.xy(t + 0.05)) - c
+        h = ahead / max(float(np.hypot(*ahead)), 1e-9)
+        side = 1.0 if k % 2 == 0 else -1.0
+        return c + side * self.hip_m * np.array([-h[1], h[0]])
+
+    def legs_xy(self, t_s: float) -> np.ndarray:
+        k = math.floor(t_s / self.step_s)  # the last step that has landed
+        planted = self._footfall(k)
+        behind = self._footfall(k - 1) if t_s - k * self.step_s < self.double_s else planted
+        return np.stack([planted, behind])

@@ -8,7 +8,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from fusion_frames import Crowd, TurningWalker, crowd_frames, distance, in_laser, legs
+from fusion_frames import (
+    Crowd,
+    SteppingWalker,
+    TurningWalker,
+    crowd_frames,
+    distance,
+    in_laser,
+    legs,
+)
 from person_frames import Scene, make_frames
 from synth import Walker
 
@@ -19,7 +27,7 @@ from replay.rig import Rig, load_profile
 from replay.trackers import Rejection, State, TrackStep, create
 from replay.trackers.fusion import FusionTracker
 from replay.trackers.kalman import CvState
-from replay.trackers.people import Track, pair_clusters
+from replay.trackers.people import Track, assign, pair_clusters
 from replay.types import Frame
 
 
@@ -199,6 +207,33 @@ def test_where_the_target_s_other_leg_may_be_by_hand(rig: Rig) -> None:
     assert t._near_target(pts).tolist() == [False, False, False, False, True, False]
 
 
+def test_a_track_that_never_walked_takes_none_of_the_target_s_legs_by_hand(rig: Rig) -> None:
+    t = create("fusion")
+    t.reset(rig, FusionConfig())
+    assert isinstance(t, FusionTracker)
+    t._state = State.TRACKING
+    t._target = CvState(np.array([0.0, 0.0, 0.0, 0.5]), np.eye(4) * 0.01)
+    post = Track(5, CvState.start((0.6, 0.0), 0.12, 0.8), 0, origin=(0.6, 0.0), born_ns=0, hits=4)
+    walker = dataclasses.replace(post, track_id=6, walked_m=0.8)
+    t._others = [post, walker]
+    # the target's other leg 0.2 m from it; the post itself; a leg 0.9 m from the target
+    dets = np.array([[0.2, 0.05], [0.62, 0.0], [0.9, 0.3]])
+    ok = t._leashed(dets)
+    # the post (walked 0 < isolation_walked_m 0.5) may take its own return (within
+    # stood_leash_m 0.3 of its start) and one farther than leg_merge_m 0.7 from the target,
+    # not the leg 0.2 m from it; the target and a track that has walked take any
+    assert ok.tolist() == [[True, True, True], [False, True, True], [True, True, True]]
+    t._state = State.LOST  # no prediction to protect
+    assert t._leashed(dets).all()
+    # with its own return gone, the post's grown gate would take the target's leg
+    states = [t._target, post.state]
+    legs_only = dets[[0]]
+    assert assign(states, legs_only, 0.12, [9.21, 9.21]) == {0: 0} or \
+        assign([post.state], legs_only, 0.12, [9.21]) == {0: 0}
+    t._state = State.TRACKING
+    assert assign([post.state], legs_only, 0.12, [9.21], t._leashed(legs_only)[[1]]) == {}
+
+
 def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> None:
     # 0.9 m beside the target, farther across its heading than leg_lateral_m
     beside = Walker((1.3, 0.9), (0.5, 0.0))
@@ -355,6 +390,29 @@ def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
         # no person track of its own starts on the target's other leg for long
         assert s.frame < 25 or not any(distance(t.xy_m, truth) < 0.5
                                        for t in s.tracks if not t.is_target)
+
+
+def test_the_first_step_of_a_turn_is_the_target_s_own(rig: Rig) -> None:
+    # planted feet at 0.9 m/s; the path turns left at 2 s and the first step of the turn lands
+    # across the old heading, about 0.5 m from the foot still planted on the old line (more
+    # than leg_lateral_m 0.35), which then lifts: that step is the target's, not a new person
+    crowd = Crowd(target=SteppingWalker((1.3, 0.0), (0.9, 0.0), corner_s=2.0), n_frames=45)
+    frames = crowd_frames(crowd, rig)
+    steps = run(frames, rig)
+    tracking = [s.state is State.TRACKING for s in steps]
+    assert all(tracking), tracking.index(False)
+    for s, f in zip(steps, frames, strict=True):
+        assert f.truth is not None
+        assert s.target_xy_m is not None
+        truth = in_laser(f, rig, f.truth.target_xy_m)
+        assert distance(s.target_xy_m, truth) < 0.6  # a foot is up to half a step off
+        assert not any(distance(t.xy_m, truth) < 0.7 for t in s.tracks if not t.is_target)
+    # without the rule that step starts a track of its own and the target, left on the
+    # planted foot, coasts on along +x (occluded); with no leash on that track either, it is lost
+    steps = run(frames, rig, "fusion.spawn_step_m=0")
+    assert any(s.state is State.OCCLUDED for s in steps[20:30])
+    steps = run(frames, rig, "fusion.spawn_step_m=0", "fusion.stood_leash_m=0")
+    assert steps[-1].state is not State.TRACKING
 
 
 def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:

@@ -342,7 +342,8 @@ class FusionTracker:
         states = [self._target] + [t.state for t in self._others]
         gates = [self._gate_chi2] + [self._track_chi2] * len(self._others)
         pairs = {ti: int(idx[dj]) for ti, dj in
-                 assign(states, dets[idx], cfg.meas_std_m, gates).items()}
+                 assign(states, dets[idx], cfg.meas_std_m, gates,
+                        self._leashed(dets[idx])).items()}
         owner = np.full(len(dets), -1, dtype=np.int64)
         for ti, dj in pairs.items():
             owner[dj] = ti
@@ -397,7 +398,8 @@ class FusionTracker:
         self._last_seen_ns = frame.stamp_ns
         used = {pairs[0]} if 0 in pairs else set()
         used.add(j)
-        self._update_others(frame.stamp_ns, dets, eligible, owner, pairs, used)
+        self._update_others(frame.stamp_ns, dets, eligible, owner, pairs, used,
+                            step=dets[j] if one else None)
         events_l = [Event.REACQUIRED] if was != State.TRACKING else []
         reinit = False
         c_p = scored.boxes.box(best)
@@ -492,7 +494,8 @@ class FusionTracker:
         ]
 
     def _update_others(self, stamp_ns: int, dets: FloatArray, eligible: npt.NDArray[np.bool_],
-                       owner: IntArray, pairs: dict[int, int], used: Any) -> None:
+                       owner: IntArray, pairs: dict[int, int], used: Any,
+                       step: FloatArray | None = None) -> None:
         """Update matched tracks, start tracks on free eligible clusters, drop the long unseen
         and the tentative (fewer than ``confirm_hits`` measurements) that missed this scan.
 
@@ -516,10 +519,29 @@ class FusionTracker:
                 continue
             out.append(t)
         mine = self._near_target(dets)
+        if step is not None and cfg.spawn_step_m > 0:  # one leg measured it: the other's step
+            mine |= np.hypot(*(dets - step).T) <= cfg.spawn_step_m
         for j in range(len(dets)):
             if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
                 out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
+
+    def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
+        """Which (target + other tracks) x ``dets`` pairs the association may make: a track
+        that has not walked ``isolation_walked_m`` (a door frame, a chair leg) takes no
+        detection within ``leg_merge_m`` of the target's prediction that is farther than
+        ``stood_leash_m`` from where it started. Its gate, grown from an unknown velocity,
+        would otherwise take the target's other leg as it passes."""
+        cfg = self._cfg
+        ok = np.ones((1 + len(self._others), len(dets)), dtype=bool)
+        if cfg.stood_leash_m <= 0 or self._state == State.LOST or len(dets) == 0:
+            return ok
+        by_target = np.hypot(*(dets - self._target.position).T) <= cfg.leg_merge_m
+        for i, t in enumerate(self._others, start=1):
+            if t.walked_m < cfg.isolation_walked_m:
+                away = np.hypot(*(dets - np.asarray(t.origin)).T) > cfg.stood_leash_m
+                ok[i] = ~(by_target & away)
+        return ok
 
     def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
         """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along

@@ -52,12 +52,13 @@ class Track:
 
 
 def assign(states: list[CvState], dets: FloatArray, meas_std_m: float,
-           gates_chi2: list[float]) -> dict[int, int]:
+           gates_chi2: list[float],
+           allowed: npt.NDArray[np.bool_] | None = None) -> dict[int, int]:
     """Gated Hungarian association: track index -> detection index.
 
     The cost of a pair is the negative log-likelihood up to a constant, ``d^2 + ln det S``, so a
     confident track beats a broad one at the same distance; pairs with ``d^2`` over the track's
-    gate are forbidden.
+    gate, or not ``allowed`` (tracks x detections), are forbidden.
     """
     if not states or len(dets) == 0:
         return {}
@@ -66,6 +67,8 @@ def assign(states: list[CvState], dets: FloatArray, meas_std_m: float,
         d2 = s.mahalanobis2(dets, meas_std_m)
         logdet = math.log(float(np.linalg.det(s.innovation_cov(meas_std_m))))
         cost[i] = np.where(d2 <= g, d2 + logdet, FORBIDDEN)
+    if allowed is not None:
+        cost[~allowed] = FORBIDDEN
     rows, cols = linear_sum_assignment(cost)
     return {int(r): int(c) for r, c in zip(rows, cols, strict=True) if cost[r, c] < FORBIDDEN}
 
