@@ -27,7 +27,10 @@ set from the failures of seed 0 (a turn through the lab door, sitting down) and 
 closed-loop runs with physical values, then measured on seeds 1 and 3
 (``benchmarks/fusion_sweep/hard_suite.md``). ``confirm_hits`` (M-of-N confirmation: a
 track measured once is dropped at its first miss) was set from a false positive of seed 1 and
-measured on seeds 0, 1 and 3.
+measured on seeds 0, 1 and 3. ``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is
+the target's; a track that never walked takes none of its legs) were set from the 22 m corner
+of open-loop protocol runs (seeds 28, 30 and 49) with physical values (a stride; a door
+frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whole protocol.
 """
 
 from __future__ import annotations
@@ -128,10 +131,21 @@ class FusionConfig:
     #: (s) A newer track counts whatever it walked: a person may start beside the target, or
     #: be measured by one planted leg for a few scans.
     stood_s: float = 1.0
-    #: A track that has not walked ``isolation_walked_m`` takes no detection within
-    #: ``leg_merge_m`` of the target's prediction farther than this (m) from where it started:
-    #: a door frame's track, its gate grown from an unknown velocity, took the target's other
-    #: leg as the person turned past it (0: no such rule).
+    #: ... and so has a track started where something that is no leg stood: in the last
+    #: ``static_memory_s`` (s) a cluster within ``static_radius_m`` (m) in at least
+    #: ``static_scans`` scans, the leg classifier calling it no leg in at least
+    #: ``static_share`` of them. A door frame or a chair leg stands there all along and
+    #: looks like a leg now and then (its centroid moves with the view); a walking person's
+    #: foot stands for half a stride and is a leg throughout.
+    static_memory_s: float = 2.0
+    static_share: float = 0.5
+    static_radius_m: float = 0.25
+    static_scans: int = 5
+    #: A track started where something stood (above) and that has not walked
+    #: ``isolation_walked_m`` takes no detection within ``leg_merge_m`` of the target's
+    #: prediction farther than this (m) from where it started: a door frame's track, its gate
+    #: grown from an unknown velocity, took the target's other leg as the person turned past
+    #: it (0: no such rule).
     stood_leash_m: float = 0.3
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
@@ -265,6 +279,8 @@ class FusionConfig:
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
         _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")
+        _check(min(self.static_memory_s, self.static_radius_m, self.static_scans) >= 0 and
+               0 <= self.static_share <= 1, "bad static_memory_s/static_share/static_radius_m")
         _check(self.isolation_walked_m >= 0 and self.stood_s >= 0 and self.stood_leash_m >= 0,
                "isolation_walked_m, stood_s and stood_leash_m must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")

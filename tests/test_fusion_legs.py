@@ -213,25 +213,47 @@ def test_a_track_that_never_walked_takes_none_of_the_target_s_legs_by_hand(rig: 
     assert isinstance(t, FusionTracker)
     t._state = State.TRACKING
     t._target = CvState(np.array([0.0, 0.0, 0.0, 0.5]), np.eye(4) * 0.01)
-    post = Track(5, CvState.start((0.6, 0.0), 0.12, 0.8), 0, origin=(0.6, 0.0), born_ns=0, hits=4)
+    post = Track(5, CvState.start((0.6, 0.0), 0.12, 0.8), 0, origin=(0.6, 0.0), born_ns=0, hits=4,
+                 fixed=True)
     walker = dataclasses.replace(post, track_id=6, walked_m=0.8)
-    t._others = [post, walker]
+    foot = dataclasses.replace(post, track_id=7, fixed=False)  # a planted foot: a leg
+    t._others = [post, walker, foot]
     # the target's other leg 0.2 m from it; the post itself; a leg 0.9 m from the target
     dets = np.array([[0.2, 0.05], [0.62, 0.0], [0.9, 0.3]])
     ok = t._leashed(dets)
-    # the post (walked 0 < isolation_walked_m 0.5) may take its own return (within
-    # stood_leash_m 0.3 of its start) and one farther than leg_merge_m 0.7 from the target,
-    # not the leg 0.2 m from it; the target and a track that has walked take any
-    assert ok.tolist() == [[True, True, True], [False, True, True], [True, True, True]]
+    # the post (started where no leg stood, walked 0 < isolation_walked_m 0.5) may take its
+    # own return (within stood_leash_m 0.3 of its start) and one farther than leg_merge_m 0.7
+    # from the target, not the leg 0.2 m from it; the target, a track that has walked and one
+    # started on a leg take any
+    assert ok.tolist() == [[True, True, True], [False, True, True], [True, True, True],
+                           [True, True, True]]
     t._state = State.LOST  # no prediction to protect
     assert t._leashed(dets).all()
     # with its own return gone, the post's grown gate would take the target's leg
-    states = [t._target, post.state]
     legs_only = dets[[0]]
-    assert assign(states, legs_only, 0.12, [9.21, 9.21]) == {0: 0} or \
-        assign([post.state], legs_only, 0.12, [9.21]) == {0: 0}
+    assert assign([post.state], legs_only, 0.12, [9.21]) == {0: 0}
     t._state = State.TRACKING
     assert assign([post.state], legs_only, 0.12, [9.21], t._leashed(legs_only)[[1]]) == {}
+
+
+def test_a_track_starts_fixed_where_something_that_is_no_leg_stood(rig: Rig) -> None:
+    t = create("fusion")
+    t.reset(rig, FusionConfig())
+    assert isinstance(t, FusionTracker)
+    t._legs = True
+    post, foot = np.array([3.0, 1.0]), np.array([2.0, 0.0])
+    # 8 scans: the post (drifting 0.1 m with the view) called no leg in 6, a leg in 2; a
+    # planted foot seen in 6, a leg in each
+    for k in range(8):
+        cents = [post + np.array([0.1 * k / 7, 0.0]), *([foot] if k >= 2 else [])]
+        legs_ = [k in (3, 6), *([True] if k >= 2 else [])]
+        t._cents = (np.array(cents), np.array(legs_))
+        t._remember(k * 100_000_000)
+    assert t._fixed(post + np.array([0.05, 0.0]))
+    assert not t._fixed(foot)
+    assert not t._fixed(np.array([3.0, 1.3]))  # 0.3 m off: farther than static_radius_m 0.25
+    t._legs = False  # a skirt: no cluster is a leg, so none tells
+    assert not t._fixed(post)
 
 
 def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> None:

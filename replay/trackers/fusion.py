@@ -37,6 +37,7 @@ and the terms of rho at the chosen point.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -190,6 +191,11 @@ class FusionTracker:
         self._legs = False
         self._stride: FloatArray | None = None  # world frame, see _stride_axis
         self._stride_ns = 0
+        #: (stamp, (world-frame centroids, leg flags)) of the person-sized clusters of the
+        #: recent scans, and of this one
+        self._recent: deque[tuple[int, tuple[FloatArray, npt.NDArray[np.bool_]]]] = deque()
+        self._cents: tuple[FloatArray, npt.NDArray[np.bool_]] = (
+            np.zeros((0, 2)), np.zeros(0, dtype=bool))
 
     # ------------------------------------------------------------------ frames
 
@@ -256,6 +262,7 @@ class FusionTracker:
             scan, join_m=cfg.cluster_join_m, window_beams=cfg.cluster_window_beams,
             min_points=cfg.init.cluster_min_returns, max_width_m=cfg.person_max_width_m,
             forest=self._forest, p_leg_min=cfg.p_leg_min)
+        self._cents = (self._world(cents), np.asarray(leg, dtype=bool))
         pr, heading = None, None
         lateral: float | FloatArray = cfg.leg_lateral_m
         others: list[Prior] = []
@@ -525,20 +532,50 @@ class FusionTracker:
             if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
                 out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
+        self._remember(stamp_ns)
+
+    def _remember(self, stamp_ns: int) -> None:
+        """Keep this scan's clusters (``_cents``) and those of the ``static_memory_s`` before
+        it, for ``_fixed`` to ask at the next scans."""
+        keep = stamp_ns - round(self._cfg.static_memory_s * 1e9)
+        while self._recent and self._recent[0][0] < keep:
+            self._recent.popleft()
+        self._recent.append((stamp_ns, self._cents))
+
+    def _fixed(self, xy: FloatArray) -> bool:
+        """Whether something that is no leg stood at ``xy``: in the last ``static_memory_s``
+        a cluster was within ``static_radius_m`` of it in at least ``static_scans`` scans, and
+        the leg classifier called the nearest one no leg in at least ``static_share`` of
+        them. A door frame or a chair leg is there all along and looks like a leg now and
+        then; a walking person's foot stands for half a stride and is a leg throughout. Only
+        for a target followed by its legs (only legs start tracks then)."""
+        cfg = self._cfg
+        if not self._legs or len(self._recent) < cfg.static_scans:
+            return False
+        seen = no_leg = 0
+        for _, (c, leg) in self._recent:
+            if len(c):
+                d = np.hypot(*(c - xy).T)
+                k = int(np.argmin(d))
+                if d[k] <= cfg.static_radius_m:
+                    seen += 1
+                    no_leg += not leg[k]
+        return seen >= cfg.static_scans and no_leg >= cfg.static_share * seen
 
     def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
         """Which (target + other tracks) x ``dets`` pairs the association may make: a track
-        that has not walked ``isolation_walked_m`` (a door frame, a chair leg) takes no
-        detection within ``leg_merge_m`` of the target's prediction that is farther than
-        ``stood_leash_m`` from where it started. Its gate, grown from an unknown velocity,
-        would otherwise take the target's other leg as it passes."""
+        started on something that had stood there (``Track.fixed``: a door frame, a chair leg)
+        and that has not walked ``isolation_walked_m`` takes no detection within
+        ``leg_merge_m`` of the target's prediction that is farther than ``stood_leash_m``
+        from where it started. Its gate, grown from an unknown velocity, would otherwise take
+        the target's other leg as it passes."""
         cfg = self._cfg
         ok = np.ones((1 + len(self._others), len(dets)), dtype=bool)
         if cfg.stood_leash_m <= 0 or self._state == State.LOST or len(dets) == 0:
             return ok
         by_target = np.hypot(*(dets - self._target.position).T) <= cfg.leg_merge_m
         for i, t in enumerate(self._others, start=1):
-            if t.walked_m < cfg.isolation_walked_m:
+            if t.fixed and t.walked_m < cfg.isolation_walked_m:
                 away = np.hypot(*(dets - np.asarray(t.origin)).T) > cfg.stood_leash_m
                 ok[i] = ~(by_target & away)
         return ok
@@ -568,7 +605,8 @@ class FusionTracker:
         """A person track started on a detection at ``xy`` (world frame), with the next id."""
         cfg = self._cfg
         t = Track(self._next_id, CvState.start(xy, cfg.meas_std_m, cfg.init_vel_std_mps),
-                  stamp_ns, origin=(float(xy[0]), float(xy[1])), born_ns=stamp_ns)
+                  stamp_ns, origin=(float(xy[0]), float(xy[1])), born_ns=stamp_ns,
+                  fixed=self._fixed(xy))
         self._next_id += 1
         return t
 
@@ -583,11 +621,12 @@ class FusionTracker:
                    for t in self._others if t.last_seen_ns >= recent and not self._stood(t))
 
     def _stood(self, t: Track) -> bool:
-        """Whether track ``t`` is older than ``stood_s`` and has not walked
-        ``isolation_walked_m`` from where it started: a walking person's leg stands still
-        for about half a stride, never for a second."""
+        """Whether track ``t`` is older than ``stood_s``, or started on something that had
+        stood there (``Track.fixed``), and has not walked ``isolation_walked_m`` from where it
+        started: a walking person's leg stands still for about half a stride, never for a
+        second."""
         cfg = self._cfg
-        return self._stamp_ns - t.born_ns >= round(cfg.stood_s * 1e9) and \
+        return (t.fixed or self._stamp_ns - t.born_ns >= round(cfg.stood_s * 1e9)) and \
             t.walked_m < cfg.isolation_walked_m
 
     def _tracks(self) -> tuple[PersonTrack, ...]:

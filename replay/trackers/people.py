@@ -42,6 +42,8 @@ class Track:
     born_ns: int
     hits: int = 1
     walked_m: float = 0.0
+    #: started where something had stood for a while before (``FusionTracker._fixed``)
+    fixed: bool = False
 
     def measured(self, state: CvState, stamp_ns: int) -> Track:
         """This track after a measurement: ``state`` updated, seen at ``stamp_ns``."""
