@@ -43,8 +43,12 @@ def stamp_ns(msg: Any) -> int:
 
 
 def _field(msg: Any, name: str) -> Any:
-    """ROS 1 CameraInfo spells ``K``/``D``, ROS 2 ``k``/``d``."""
-    return getattr(msg, name) if hasattr(msg, name) else getattr(msg, name.upper())
+    """ROS 1 CameraInfo spells ``K``/``D``, ROS 2 ``k``/``d``; a message with neither (a damaged
+    or foreign message) is a DecodeError."""
+    for n in (name, name.upper()):
+        if hasattr(msg, n):
+            return getattr(msg, n)
+    raise DecodeError(f"{type(msg).__name__} has no field {name!r}")
 
 
 # --------------------------------------------------------------------------- laser
@@ -213,7 +217,7 @@ def yaw_of(q: Any) -> float:
 def camera_info(msg: Any) -> CameraModel:
     """CameraInfo -> CameraModel; raises DecodeError when it holds no calibration."""
     K = np.asarray(_field(msg, "k"), dtype=np.float64).reshape(-1)
-    width, height = int(msg.width), int(msg.height)
+    width, height = int(getattr(msg, "width", 0)), int(getattr(msg, "height", 0))
     if K.size != 9 or not np.all(np.isfinite(K)) or K[0] <= 0 or K[4] <= 0:
         raise DecodeError("camera_info has no calibration (K is zero)")
     if width <= 0 or height <= 0:

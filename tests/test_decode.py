@@ -124,3 +124,16 @@ def test_odometry_tf_and_truth() -> None:
     np.testing.assert_array_equal(xy, [[1, 2], [3, 4]])
     t, xy = decode.pose_array(ROS2.pose_array(4, "odom", []))
     assert xy.shape == (0, 2)
+
+
+def test_a_camera_info_missing_its_fields_is_a_decode_error() -> None:
+    # a damaged or foreign message (found by the reader fuzz test): no height, then no K
+    class NoHeight:
+        k = (500.0, 0, 320, 0, 500.0, 240, 0, 0, 1)
+        d = ()
+        width = 640
+
+    with pytest.raises(DecodeError, match="image size"):
+        decode.camera_info(NoHeight())
+    with pytest.raises(DecodeError, match="no field 'k'"):
+        decode.camera_info(object())

@@ -36,7 +36,7 @@ def test_ellipse_is_the_chi2_contour() -> None:
 def rrd(tmp_path_factory: pytest.TempPathFactory) -> Rrd:
     rig = load_profile("tiago-webcam")
     cfg = ReplayConfig()
-    frames = crowd_frames(Crowd(teleport_s=1.0, teleport_m=0.6, n_frames=14), rig)
+    frames = crowd_frames(Crowd(teleport_s=1.0, teleport_m=0.9, n_frames=14), rig)
     trackers = {t: create(t) for t in TRACKERS}
     for name, t in trackers.items():
         t.reset(rig, cfg.tracker(name))
