@@ -96,15 +96,10 @@ def distance(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -
 
 
 @dataclass(frozen=True)
-class TurningWalker(Walker):
-    """A walker that turns left by 90 degrees at ``corner_s`` (its pelvis path has a corner),
-    its body turning over ``turn_s`` about it as the simulator's people do: the legs scissor
-    ``stride_m`` either way along the body's heading, so across the corner they part along a
-    line the walking direction has not reached yet."""
+class CornerWalker(Walker):
+    """A walker whose pelvis path turns left by 90 degrees at ``corner_s``, at its speed."""
 
     corner_s: float = 2.0
-    turn_s: float = 0.8
-    stride_m: float = 0.3
 
     def xy(self, t_s: float) -> tuple[float, float]:
         v = math.hypot(*self.velocity_mps)
@@ -112,6 +107,16 @@ class TurningWalker(Walker):
         if t_s <= self.corner_s:
             return (x0 + v * t_s, y0)
         return (x0 + v * self.corner_s, y0 + v * (t_s - self.corner_s))
+
+
+@dataclass(frozen=True)
+class TurningWalker(CornerWalker):
+    """A corner walker whose body turns over ``turn_s`` about the corner as the simulator's
+    people do: the legs scissor ``stride_m`` either way along the body's heading, so across the
+    corner they part along a line the walking direction has not reached yet."""
+
+    turn_s: float = 0.8
+    stride_m: float = 0.3
 
     def heading_rad(self, t_s: float) -> float:
         u = min(max((t_s - self.corner_s) / self.turn_s + 0.5, 0.0), 1.0)
@@ -127,26 +132,18 @@ class TurningWalker(Walker):
 
 
 @dataclass(frozen=True)
-class SteppingWalker(Walker):
-    """A walker whose feet are planted, as a walking person's are: each lands on a footfall
-    ``step_s`` after the other, half a stride beside the path alternately, and stands there
-    until the other has landed; then it swings to its next footfall. The path turns left by
-    90 degrees at ``corner_s``, so the first step of the turn lands across the old heading,
+class SteppingWalker(CornerWalker):
+    """A corner walker whose feet are planted, as a walking person's are: each lands on a
+    footfall ``step_s`` after the other, half a stride beside the path alternately, and stands
+    there until the other has landed; then it swings to its next footfall. So the first step
+    of the turn lands across the old heading,
     a stride from the foot still planted on the old line. Both feet stand for ``double_s``
     after a landing; then the one behind lifts and is not seen until it lands (its circle is
     the planted one's)."""
 
-    corner_s: float = 2.0
     step_s: float = 0.55
     hip_m: float = 0.1
     double_s: float = 0.3
-
-    def xy(self, t_s: float) -> tuple[float, float]:
-        v = math.hypot(*self.velocity_mps)
-        x0, y0 = self.start_xy_m
-        if t_s <= self.corner_s:
-            return (x0 + v * t_s, y0)
-        return (x0 + v * self.corner_s, y0 + v * (t_s - self.corner_s))
 
     def _footfall(self, k: int) -> np.ndarray:
         """Where step ``k`` lands: the path half a step ahead of its landing, beside it."""

@@ -396,22 +396,28 @@ def test_legs_along_the_last_stride_are_a_pair_across_the_heading() -> None:
     np.testing.assert_allclose(both.xy, [[2.18, 0.24]], atol=1e-12)
 
 
-def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
-    # walking +x at 0.7 m/s, then +y: across the corner the legs part up to 0.6 m along the
-    # body, which turns before the walking direction does
-    crowd = Crowd(target=TurningWalker((1.3, 0.0), (0.7, 0.0)), n_frames=45)
-    frames = crowd_frames(crowd, rig)
-    steps = run(frames, rig)
+def assert_follows(steps: list[TrackStep], frames: list[Frame], rig: Rig, error_m: float,
+                   clear_m: float, clear_from: int = 0) -> None:
+    """Tracking in every frame, within ``error_m`` of the truth, and from frame ``clear_from``
+    on no other person track within ``clear_m`` of it (none on the target's own legs)."""
     tracking = [s.state is State.TRACKING for s in steps]
     assert all(tracking), tracking.index(False)
     for s, f in zip(steps, frames, strict=True):
         assert f.truth is not None
         assert s.target_xy_m is not None
         truth = in_laser(f, rig, f.truth.target_xy_m)
-        assert distance(s.target_xy_m, truth) < 0.35
-        # no person track of its own starts on the target's other leg for long
-        assert s.frame < 25 or not any(distance(t.xy_m, truth) < 0.5
-                                       for t in s.tracks if not t.is_target)
+        assert distance(s.target_xy_m, truth) < error_m
+        assert s.frame < clear_from or not any(distance(t.xy_m, truth) < clear_m
+                                               for t in s.tracks if not t.is_target)
+
+
+def test_the_target_keeps_its_legs_through_a_corner(rig: Rig) -> None:
+    # walking +x at 0.7 m/s, then +y: across the corner the legs part up to 0.6 m along the
+    # body, which turns before the walking direction does; no person track of its own starts
+    # on the target's other leg for long
+    crowd = Crowd(target=TurningWalker((1.3, 0.0), (0.7, 0.0)), n_frames=45)
+    frames = crowd_frames(crowd, rig)
+    assert_follows(run(frames, rig), frames, rig, 0.35, 0.5, clear_from=25)
 
 
 def test_the_first_step_of_a_turn_is_the_target_s_own(rig: Rig) -> None:
@@ -420,15 +426,7 @@ def test_the_first_step_of_a_turn_is_the_target_s_own(rig: Rig) -> None:
     # than leg_lateral_m 0.35), which then lifts: that step is the target's, not a new person
     crowd = Crowd(target=SteppingWalker((1.3, 0.0), (0.9, 0.0), corner_s=2.0), n_frames=45)
     frames = crowd_frames(crowd, rig)
-    steps = run(frames, rig)
-    tracking = [s.state is State.TRACKING for s in steps]
-    assert all(tracking), tracking.index(False)
-    for s, f in zip(steps, frames, strict=True):
-        assert f.truth is not None
-        assert s.target_xy_m is not None
-        truth = in_laser(f, rig, f.truth.target_xy_m)
-        assert distance(s.target_xy_m, truth) < 0.6  # a foot is up to half a step off
-        assert not any(distance(t.xy_m, truth) < 0.7 for t in s.tracks if not t.is_target)
+    assert_follows(run(frames, rig), frames, rig, 0.6, 0.7)  # a foot is up to half a step off
     # without the rule that step starts a track of its own and the target, left on the
     # planted foot, coasts on along +x (occluded); with no leash on that track either, it is lost
     steps = run(frames, rig, "fusion.spawn_step_m=0")
