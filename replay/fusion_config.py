@@ -280,7 +280,8 @@ class FusionConfig:
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
         _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")
         _check(min(self.static_memory_s, self.static_radius_m, self.static_scans) >= 0 and
-               0 <= self.static_share <= 1, "bad static_memory_s/static_share/static_radius_m")
+               0 <= self.static_share <= 1,
+               "bad static_memory_s/static_share/static_radius_m/static_scans")
         _check(self.isolation_walked_m >= 0 and self.stood_s >= 0 and self.stood_leash_m >= 0,
                "isolation_walked_m, stood_s and stood_leash_m must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")

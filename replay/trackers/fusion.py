@@ -525,9 +525,7 @@ class FusionTracker:
                     float(np.hypot(*(t.state.velocity - v_here))) < cfg.absorb_rel_mps:
                 continue
             out.append(t)
-        mine = self._near_target(dets)
-        if step is not None and cfg.spawn_step_m > 0:  # one leg measured it: the other's step
-            mine |= np.hypot(*(dets - step).T) <= cfg.spawn_step_m
+        mine = self._near_target(dets, step)
         for j in range(len(dets)):
             if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
                 out.append(self._new_track(dets[j], stamp_ns))
@@ -580,25 +578,31 @@ class FusionTracker:
                 ok[i] = ~(by_target & away)
         return ok
 
-    def _near_target(self, xy: FloatArray) -> npt.NDArray[np.bool_]:
+    def _near_target(self, xy: FloatArray,
+                     step: FloatArray | None = None) -> npt.NDArray[np.bool_]:
         """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along
         its heading or its last stride (``_recent_stride``) and ``leg_lateral_m`` across it (legs
-        part along the way one faces), else within ``spawn_still_m``."""
+        part along the way one faces), else within ``spawn_still_m``; and, when one leg at
+        ``step`` measured it, within ``spawn_step_m`` of that leg (the turn's first step)."""
         cfg = self._cfg
-        rel = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self._target.position
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        rel = pts - self._target.position
         v = self._target.velocity
         speed = float(np.hypot(*v))
         if speed < cfg.walking_speed_mps:
-            return np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
-        axes = [(v / speed, cfg.leg_lateral_m)]
-        stride = self._recent_stride()
-        if stride is not None:
-            axes.append((stride, cfg.stride_lateral_m))
-        out = np.zeros(len(rel), dtype=bool)
-        for h, lateral in axes:
-            along = np.abs(rel @ h)
-            across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
-            out |= (along <= cfg.spawn_clear_m) & (across <= lateral)
+            out = np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
+        else:
+            axes = [(v / speed, cfg.leg_lateral_m)]
+            stride = self._recent_stride()
+            if stride is not None:
+                axes.append((stride, cfg.stride_lateral_m))
+            out = np.zeros(len(rel), dtype=bool)
+            for h, lateral in axes:
+                along = np.abs(rel @ h)
+                across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
+                out |= (along <= cfg.spawn_clear_m) & (across <= lateral)
+        if step is not None and cfg.spawn_step_m > 0:
+            out |= np.hypot(*(pts - step).T) <= cfg.spawn_step_m
         return out
 
     def _new_track(self, xy: FloatArray, stamp_ns: int) -> Track:
