@@ -34,6 +34,7 @@ from replay.lrf_image import laser_to_px, lrf_image, patch_stack, round_px
 from replay.rig import Rig, load_profile
 from replay.trackers import create
 from replay.trackers.alg1 import image_bgr
+from replay.trackers.base import Box
 from replay.trackers.camera import HsImage, SafeMil, c_p_boxes, camera_terms
 from replay.trackers.clusters import nearest_object
 from replay.trackers.features import patch_features, rho_terms, sunflower_offsets
@@ -135,19 +136,16 @@ def main() -> None:
     bgr0 = image_bgr(first)
     box0 = c_p_boxes([psi], rig, lrf, person_width_m=cfg.person_width_m,
                      person_height_m=cfg.person_height_m).box(0)
-    if bgr0 is not None and box0 is not None and not cam_mil.start(bgr0, box0):
-        # MIL refuses a box on the image border (DESIGN 6); time it on the same box moved inward,
-        # since an update costs about the same wherever the box is.
-        from replay.trackers.base import Box as _Box
-
+    if bgr0 is not None and (box0 is None or not cam_mil.start(bgr0, box0)):
+        # MIL refuses a box on the image border (DESIGN 6), and a point nearer than the camera
+        # sees has no box (a trailing foot at the laser in a recording's first scan); time it on
+        # a box moved inward, since an update costs about the same wherever the box is.
         h, w = bgr0.shape[:2]
-        bw, bh = min(box0.w, w - 80), min(box0.h, h - 80)
-        inner = _Box((w - bw) // 2, (h - bh) // 2, bw, bh)
-        if not cam_mil.start(bgr0, inner):
+        bw, bh = (min(box0.w, w - 80), min(box0.h, h - 80)) if box0 else (w // 3, h // 2)
+        box0 = Box((w - bw) // 2, (h - bh) // 2, bw, bh)
+        if not cam_mil.start(bgr0, box0):
             raise SystemExit("TrackerMIL did not initialise on the first image; nothing to time")
     lrf_bgr0 = np.repeat((lrf_image(first.scan, lrf) * 255)[:, :, None], 3, axis=2)
-    from replay.trackers.base import Box
-
     lrf_mil.start(lrf_bgr0, Box(int(psi[1]) - lrf.d // 2, int(psi[0]) - lrf.d // 2, lrf.d, lrf.d))
     s_hist = None
     if bgr0 is not None and box0 is not None:

@@ -31,6 +31,10 @@ measured on seeds 0, 1 and 3. ``spawn_step_m`` and ``stood_leash_m`` (a turn's f
 the target's; a track that never walked takes none of its legs) were set from the 22 m corner
 of open-loop protocol runs (seeds 28, 30 and 49) with physical values (a stride; a door
 frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whole protocol.
+``reacquire_on_fixed`` and ``reacquire_static_scans`` (no occlusion ends where something that
+is no leg stood) were set from the open-loop false positives left after those (0.9 m/s seeds 2
+and 9: a wall end in view for 4 scans before the one that called it a leg; 0.5 m/s seed 41),
+then measured the same way.
 """
 
 from __future__ import annotations
@@ -147,6 +151,14 @@ class FusionConfig:
     #: grown from an unknown velocity, took the target's other leg as the person turned past
     #: it (0: no such rule).
     stood_leash_m: float = 0.3
+    #: Whether an occlusion or a loss may end on a detection where something that is no leg
+    #: stood (the ``static_*`` test above). False: never. Coasting, the gate grows over the
+    #: wall ends and door posts the classifier takes for a leg in one scan, and the person's
+    #: own legs never stand there that long calling themselves no leg.
+    reacquire_on_fixed: bool = False
+    #: ... asking ``static_scans`` of this many scans only: a wall end comes into view a few
+    #: scans before the view that makes it a leg.
+    reacquire_static_scans: int = 3
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
     reacquire_own_leg: bool = True
@@ -279,9 +291,11 @@ class FusionConfig:
         _check(0 <= self.s_refresh_rate <= 1, "s_refresh_rate must be in [0, 1]")
         _check(self.isolation_m >= 0, "isolation_m must be >= 0")
         _check(self.own_leg_radius_m >= 0, "own_leg_radius_m must be >= 0")
-        _check(min(self.static_memory_s, self.static_radius_m, self.static_scans) >= 0 and
+        _check(min(self.static_memory_s, self.static_radius_m, self.static_scans,
+                   self.reacquire_static_scans) >= 0 and
                0 <= self.static_share <= 1,
-               "bad static_memory_s/static_share/static_radius_m/static_scans")
+               "bad static_memory_s/static_share/static_radius_m/static_scans/"
+               "reacquire_static_scans")
         _check(self.isolation_walked_m >= 0 and self.stood_s >= 0 and self.stood_leash_m >= 0,
                "isolation_walked_m, stood_s and stood_leash_m must be >= 0")
         _check(self.camera_veto >= 0, "camera_veto must be >= 0")

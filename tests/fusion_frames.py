@@ -22,7 +22,7 @@ from person_frames import (
     ranges_m,
     scan_angles,
 )
-from synth import Walker
+from synth import LEG_RADIUS_M, Walker
 
 from replay.rig import Rig
 from replay.types import Frame, Pose2D, Scan, Truth
@@ -42,6 +42,12 @@ class Crowd:
     teleport_s: float | None = None
     teleport_m: float = 0.0
     hidden_s: tuple[float, float] | None = None
+    #: A post (a circle of ``post_radius_m``, no leg to the classifier) at ``post_xy``; during
+    #: ``post_leg_s`` it returns as a leg-sized circle at the same centre (a view that makes a
+    #: door post or a wall end look like a leg for a scan).
+    post_xy: tuple[float, float] | None = None
+    post_radius_m: float = 0.15
+    post_leg_s: tuple[float, float] | None = None
     odometry: bool = True
     noise_m: float = 0.004
     seed: int = 0
@@ -53,7 +59,26 @@ class Crowd:
         return (x, y)
 
     def hidden(self, t_s: float) -> bool:
-        return self.hidden_s is not None and self.hidden_s[0] <= t_s < self.hidden_s[1]
+        return _within(self.hidden_s, t_s)
+
+    def post_radius(self, t_s: float) -> float:
+        return LEG_RADIUS_M if _within(self.post_leg_s, t_s) else self.post_radius_m
+
+
+def _within(span: tuple[float, float] | None, t_s: float) -> bool:
+    return span is not None and span[0] <= t_s < span[1]
+
+
+def circle_ranges(origin: np.ndarray, angles: np.ndarray, centre: Sequence[float],
+                  radius_m: float) -> np.ndarray:
+    """Ray lengths from ``origin`` along odom ``angles`` onto one circle (inf: missed)."""
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    oc = origin - np.asarray(centre, dtype=np.float64)
+    b = d @ oc
+    disc = b * b - (oc @ oc - radius_m**2)
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    return np.where((disc >= 0) & (t > 0), t, np.inf)
 
 
 def legs(w: Walker, xy: tuple[float, float], t_s: float) -> np.ndarray:
@@ -76,6 +101,9 @@ def crowd_frames(crowd: Crowd, rig: Rig) -> list[Frame]:
         all_legs = np.vstack(circles) if circles else np.zeros((0, 2))
         origin = np.array([pose.x_m + laser_x, pose.y_m])
         r = ranges_m(origin, beam_angles, all_legs, crowd.wall_x_m)
+        if crowd.post_xy is not None:
+            post = circle_ranges(origin, beam_angles, crowd.post_xy, crowd.post_radius(t))
+            r = np.where(post < np.nan_to_num(r, nan=np.inf), post, r)
         r = r + rng.normal(0.0, crowd.noise_m, BEAMS)
         scan = Scan(stamp, rig.laser_frame, -FOV_RAD / 2, BEAM_INC_RAD, 0.02, RANGE_MAX_M, r)
         others = np.array([w.xy(t) for w in crowd.others]).reshape(-1, 2)

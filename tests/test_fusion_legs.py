@@ -256,6 +256,23 @@ def test_a_track_starts_fixed_where_something_that_is_no_leg_stood(rig: Rig) -> 
     assert not t._fixed(post)
 
 
+def test_a_wall_end_seen_three_scans_ends_no_occlusion_but_starts_no_fixed_track(
+        rig: Rig) -> None:
+    t = create("fusion")
+    t.reset(rig, FusionConfig())
+    assert isinstance(t, FusionTracker)
+    t._legs = True
+    end, leg = np.array([4.0, 2.0]), np.array([3.0, 1.0])
+    for k in range(3):  # a wall end come into view three scans ago, no leg in each
+        t._cents = (np.array([end, leg]), np.array([False, True]))
+        t._remember(k * 100_000_000)
+    # fewer than static_scans 5: a track started there is not fixed, but with
+    # reacquire_static_scans 3 the spot ends no occlusion; the leg's spot does, as does a
+    # detection where nothing stood
+    assert not t._fixed(end)
+    assert t._stood_at(np.array([end, leg, [5.0, 0.0]])).tolist() == [True, False, False, False]
+
+
 def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> None:
     # 0.9 m beside the target, farther across its heading than leg_lateral_m
     beside = Walker((1.3, 0.9), (0.5, 0.0))
@@ -433,6 +450,30 @@ def test_the_first_step_of_a_turn_is_the_target_s_own(rig: Rig) -> None:
     assert any(s.state is State.OCCLUDED for s in steps[20:30])
     steps = run(frames, rig, "fusion.spawn_step_m=0", "fusion.stood_leash_m=0")
     assert steps[-1].state is not State.TRACKING
+
+
+def test_an_occlusion_never_ends_where_something_that_is_no_leg_stood(rig: Rig) -> None:
+    # the target hidden for 1.4 s; a post 0.45 m beside its path (no leg to the classifier)
+    # returns as a leg in one scan (1.6 s), 0.46 m from the coasting prediction: inside the
+    # gate and own_leg_radius_m, and no one is near, so without the rule it would be taken
+    crowd = Crowd(hidden_s=(1.2, 2.6), post_xy=(2.2, 0.45), post_leg_s=(1.6, 1.7), n_frames=36)
+    frames = crowd_frames(crowd, rig)
+    steps = run(frames, rig)
+    assert all(s.state is State.OCCLUDED for s in steps[12:26])
+    for s, f in zip(steps[26:], frames[26:], strict=True):  # back on the person's own legs
+        assert f.truth is not None
+        assert f.truth.target_xy_m is not None
+        assert s.state is State.TRACKING
+        assert s.target_xy_m is not None
+        assert distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) < 0.2
+    # allowed, the occlusion ends on the post, and the estimate stays with it
+    steps = run(frames, rig, "fusion.reacquire_on_fixed=true")
+    assert steps[16].state is State.TRACKING
+    last, f = steps[-1], frames[-1]
+    assert f.truth is not None
+    assert f.truth.target_xy_m is not None
+    assert last.target_xy_m is None or \
+        distance(last.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) > 0.75
 
 
 def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:

@@ -454,6 +454,8 @@ class FusionTracker:
         else:
             hold = np.zeros(len(cand_w), dtype=bool)
         no_person = ~ok_det
+        if was != State.TRACKING and not cfg.reacquire_on_fixed:
+            no_person |= self._stood_at(dets)[near]
         outside = self._target.mahalanobis2(cand_w, cfg.meas_std_m) > self._gate_chi2
         if len(dets):  # the detection that would measure the target must be inside too
             far = self._target.mahalanobis2(dets, cfg.meas_std_m) > self._gate_chi2
@@ -540,7 +542,7 @@ class FusionTracker:
             self._recent.popleft()
         self._recent.append((stamp_ns, self._cents))
 
-    def _fixed(self, xy: FloatArray) -> bool:
+    def _fixed(self, xy: FloatArray, scans: int | None = None) -> bool:
         """Whether something that is no leg stood at ``xy``: in the last ``static_memory_s``
         a cluster was within ``static_radius_m`` of it in at least ``static_scans`` scans, and
         the leg classifier called the nearest one no leg in at least ``static_share`` of
@@ -548,7 +550,8 @@ class FusionTracker:
         then; a walking person's foot stands for half a stride and is a leg throughout. Only
         for a target followed by its legs (only legs start tracks then)."""
         cfg = self._cfg
-        if not self._legs or len(self._recent) < cfg.static_scans:
+        need = cfg.static_scans if scans is None else scans
+        if not self._legs or len(self._recent) < need:
             return False
         seen = no_leg = 0
         for _, (c, leg) in self._recent:
@@ -558,7 +561,13 @@ class FusionTracker:
                 if d[k] <= cfg.static_radius_m:
                     seen += 1
                     no_leg += not leg[k]
-        return seen >= cfg.static_scans and no_leg >= cfg.static_share * seen
+        return seen >= need and no_leg >= cfg.static_share * seen
+
+    def _stood_at(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
+        """Per detection, whether something that is no leg stood there (``_fixed``), with a
+        False appended for candidates on no detection (``near`` = -1)."""
+        scans = self._cfg.reacquire_static_scans
+        return np.append([self._fixed(d, scans) for d in dets], False).astype(bool)
 
     def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
         """Which (target + other tracks) x ``dets`` pairs the association may make: a track
