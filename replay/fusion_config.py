@@ -159,6 +159,11 @@ class FusionConfig:
     #: ... asking ``static_scans`` of this many scans only: a wall end comes into view a few
     #: scans before the view that makes it a leg.
     reacquire_static_scans: int = 3
+    #: Whether an occlusion or a loss may end on another person's other leg: a detection
+    #: nearer a track seen this scan than the target's prediction, within ``leg_merge_m`` of
+    #: it. False: never. A person's legs 0.3 m apart are often two detections; the track takes
+    #: one, and the target's grown gate, with a look-alike 0.9 m beside, took the other.
+    reacquire_other_leg: bool = False
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
     reacquire_own_leg: bool = True

@@ -288,6 +288,33 @@ def test_a_person_walking_beside_is_tracked_and_never_the_target(rig: Rig) -> No
         assert any(distance(t.xy_m, beside_l) < 0.3 for t in others)
 
 
+@pytest.mark.parametrize(("beside_m", "ahead_m"), [(0.9, 0.0), (1.0, -0.3), (1.2, 0.0)])
+def test_a_hidden_target_is_not_found_on_the_other_leg_of_someone_beside(
+        rig: Rig, beside_m: float, ahead_m: float) -> None:
+    # a look-alike (no camera: no appearance to tell them apart) walks beside the target, whose
+    # legs are hidden for 1.5 s; the look-alike's legs are often two detections, its track
+    # takes one, and the target's grown gate reaches the other
+    beside = Walker((1.3 + ahead_m, beside_m), (0.5, 0.0))
+    crowd = Crowd(others=(beside,), hidden_s=(1.5, 3.0), n_frames=45)
+    frames = crowd_frames(crowd, rig)
+
+    def wrong(steps: list[TrackStep]) -> list[int]:
+        out = []
+        for s, f in zip(steps, frames, strict=True):
+            assert f.truth is not None
+            assert f.truth.target_xy_m is not None
+            if s.target_xy_m is not None and \
+                    distance(s.target_xy_m, in_laser(f, rig, f.truth.target_xy_m)) > 0.3:
+                out.append(f.index)
+        return out
+
+    steps = run(frames, rig)
+    assert wrong(steps) == []
+    assert all(s.state is State.OCCLUDED for s in steps[15:30])
+    assert all(s.state is State.TRACKING for s in steps[31:])
+    assert wrong(run(frames, rig, "fusion.reacquire_other_leg=true"))  # allowed, it is taken
+
+
 def swapped_colours(frames: list[Frame], start: int) -> list[Frame]:
     """``frames`` with the person's colours swapped (BGR -> RGB) from frame ``start`` on: C_p
     no longer looks like S."""

@@ -456,6 +456,8 @@ class FusionTracker:
         no_person = ~ok_det
         if was != State.TRACKING and not cfg.reacquire_on_fixed:
             no_person |= self._stood_at(dets)[near]
+        if was != State.TRACKING and not cfg.reacquire_other_leg:
+            other |= self._other_leg(dets, owner)[near]
         outside = self._target.mahalanobis2(cand_w, cfg.meas_std_m) > self._gate_chi2
         if len(dets):  # the detection that would measure the target must be inside too
             far = self._target.mahalanobis2(dets, cfg.meas_std_m) > self._gate_chi2
@@ -568,6 +570,24 @@ class FusionTracker:
         False appended for candidates on no detection (``near`` = -1)."""
         scans = self._cfg.reacquire_static_scans
         return np.append([self._fixed(d, scans) for d in dets], False).astype(bool)
+
+    def _other_leg(self, dets: FloatArray, owner: IntArray) -> npt.NDArray[np.bool_]:
+        """Per detection (and a False appended for ``near`` = -1), whether it is another
+        person's other leg: within ``leg_merge_m`` of a track measured this scan (one that
+        owns a detection, ``owner``), and nearer that track than the target's prediction.
+        Only a track born while the target was still seen: one born since may be the target
+        itself come back (its legs start a track before the gate reaches them). Not one that
+        has stood (``_stood``): a door frame has no other leg."""
+        out = np.zeros(len(dets) + 1, dtype=bool)
+        people = [self._others[i - 1] for i in np.unique(owner[owner > 0])]
+        people = [t for t in people if t.born_ns < self._last_seen_ns and not self._stood(t)]
+        if len(dets) == 0 or not people:
+            return out
+        tracks = np.array([t.state.position for t in people])
+        d = np.hypot(*(dets[:, None, :] - tracks[None, :, :]).transpose(2, 0, 1))
+        to_pred = np.hypot(*(dets - self._target.position).T)
+        out[:-1] = ((d <= self._cfg.leg_merge_m) & (d < to_pred[:, None])).any(axis=1)
+        return out
 
     def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
         """Which (target + other tracks) x ``dets`` pairs the association may make: a track
