@@ -34,7 +34,9 @@ frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whol
 ``reacquire_on_fixed`` and ``reacquire_static_scans`` (no occlusion ends where something that
 is no leg stood) were set from the open-loop false positives left after those (0.9 m/s seeds 2
 and 9: a wall end in view for 4 scans before the one that called it a leg; 0.5 m/s seed 41),
-then measured the same way.
+then measured the same way. ``reacquire_other_leg`` (nor on another person's other leg) was
+set from synthetic look-alikes beside a hidden target (tests/test_fusion_legs.py) and measured
+on the hard suite's seeds 0, 1 and 3 and the whole protocol.
 """
 
 from __future__ import annotations
