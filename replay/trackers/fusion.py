@@ -544,32 +544,38 @@ class FusionTracker:
             self._recent.popleft()
         self._recent.append((stamp_ns, self._cents))
 
-    def _fixed(self, xy: FloatArray, scans: int | None = None) -> bool:
+    def _fixed(self, xy: FloatArray) -> bool:
         """Whether something that is no leg stood at ``xy``: in the last ``static_memory_s``
         a cluster was within ``static_radius_m`` of it in at least ``static_scans`` scans, and
         the leg classifier called the nearest one no leg in at least ``static_share`` of
         them. A door frame or a chair leg is there all along and looks like a leg now and
         then; a walking person's foot stands for half a stride and is a leg throughout. Only
         for a target followed by its legs (only legs start tracks then)."""
+        return bool(self._fixed_at(xy, self._cfg.static_scans)[0])
+
+    def _fixed_at(self, xy: npt.ArrayLike, need: int) -> npt.NDArray[np.bool_]:
+        """``_fixed``'s test at each of the points ``xy``, with ``need`` scans."""
         cfg = self._cfg
-        need = cfg.static_scans if scans is None else scans
-        if not self._legs or len(self._recent) < need:
-            return False
-        seen = no_leg = 0
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if not self._legs or len(self._recent) < need or len(pts) == 0:
+            return np.zeros(len(pts), dtype=bool)
+        seen = np.zeros(len(pts), dtype=np.int64)
+        no_leg = np.zeros(len(pts), dtype=np.int64)
+        rows = np.arange(len(pts))
         for _, (c, leg) in self._recent:
             if len(c):
-                d = np.hypot(*(c - xy).T)
-                k = int(np.argmin(d))
-                if d[k] <= cfg.static_radius_m:
-                    seen += 1
-                    no_leg += not leg[k]
-        return seen >= need and no_leg >= cfg.static_share * seen
+                d = np.hypot(*(np.asarray(c)[None, :, :] - pts[:, None, :]).transpose(2, 0, 1))
+                k = np.argmin(d, axis=1)
+                hit = d[rows, k] <= cfg.static_radius_m
+                seen += hit
+                no_leg += hit & ~np.asarray(leg, dtype=bool)[k]
+        return np.asarray((seen >= need) & (no_leg >= cfg.static_share * seen))
 
     def _stood_at(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
-        """Per detection, whether something that is no leg stood there (``_fixed``), with a
-        False appended for candidates on no detection (``near`` = -1)."""
-        scans = self._cfg.reacquire_static_scans
-        return np.append([self._fixed(d, scans) for d in dets], False).astype(bool)
+        """Per detection, whether something that is no leg stood there (``_fixed``'s test over
+        ``reacquire_static_scans``), with a False appended for candidates on no detection
+        (``near`` = -1)."""
+        return np.append(self._fixed_at(dets, self._cfg.reacquire_static_scans), False)
 
     def _other_leg(self, dets: FloatArray, owner: IntArray) -> npt.NDArray[np.bool_]:
         """Per detection (and a False appended for ``near`` = -1), whether it is another
