@@ -581,18 +581,22 @@ class FusionTracker:
         """Per detection (and a False appended for ``near`` = -1), whether it is another
         person's other leg: within ``leg_merge_m`` of a track measured this scan (one that
         owns a detection, ``owner``), and nearer that track than the target's prediction.
-        Only a track born while the target was still seen: one born since may be the target
-        itself come back (its legs start a track before the gate reaches them). Not one that
-        has stood (``_stood``): a door frame has no other leg."""
+        Only a track born while the target was still seen and farther than ``leg_merge_m``
+        from it: one born since may be the target itself come back (its legs start a track
+        before the gate reaches them), one born nearer may be on its own leg (a turn's step a
+        little longer than ``spawn_step_m``). Not one that has stood (``_stood``): a door
+        frame has no other leg."""
+        cfg = self._cfg
         out = np.zeros(len(dets) + 1, dtype=bool)
         people = [self._others[i - 1] for i in np.unique(owner[owner > 0])]
-        people = [t for t in people if t.born_ns < self._last_seen_ns and not self._stood(t)]
+        people = [t for t in people if t.born_ns < self._last_seen_ns and not self._stood(t)
+                  and t.born_from_target_m > cfg.leg_merge_m]
         if len(dets) == 0 or not people:
             return out
         tracks = np.array([t.state.position for t in people])
         d = np.hypot(*(dets[:, None, :] - tracks[None, :, :]).transpose(2, 0, 1))
         to_pred = np.hypot(*(dets - self._target.position).T)
-        out[:-1] = ((d <= self._cfg.leg_merge_m) & (d < to_pred[:, None])).any(axis=1)
+        out[:-1] = ((d <= cfg.leg_merge_m) & (d < to_pred[:, None])).any(axis=1)
         return out
 
     def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
@@ -645,7 +649,8 @@ class FusionTracker:
         cfg = self._cfg
         t = Track(self._next_id, CvState.start(xy, cfg.meas_std_m, cfg.init_vel_std_mps),
                   stamp_ns, origin=(float(xy[0]), float(xy[1])), born_ns=stamp_ns,
-                  fixed=self._fixed(xy))
+                  fixed=self._fixed(xy),
+                  born_from_target_m=float(np.hypot(*(np.asarray(xy) - self._target.position))))
         self._next_id += 1
         return t
 

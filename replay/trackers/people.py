@@ -44,6 +44,8 @@ class Track:
     walked_m: float = 0.0
     #: started where something had stood for a while before (``FusionTracker._fixed``)
     fixed: bool = False
+    #: how far from the target's position it started (m; inf: no target then)
+    born_from_target_m: float = math.inf
 
     def measured(self, state: CvState, stamp_ns: int) -> Track:
         """This track after a measurement: ``state`` updated, seen at ``stamp_ns``."""
