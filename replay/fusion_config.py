@@ -34,9 +34,10 @@ frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whol
 ``reacquire_on_fixed`` and ``reacquire_static_scans`` (no occlusion ends where something that
 is no leg stood) were set from the open-loop false positives left after those (0.9 m/s seeds 2
 and 9: a wall end in view for 4 scans before the one that called it a leg; 0.5 m/s seed 41),
-then measured the same way. ``reacquire_other_leg`` (nor on another person's other leg) was
-set from synthetic look-alikes beside a hidden target (tests/test_fusion_legs.py) and measured
-on the hard suite's seeds 0, 1 and 3 and the whole protocol.
+then measured the same way. ``reacquire_other_leg`` (nor on another person's other leg, when
+false) comes from synthetic look-alikes beside a hidden target (tests/test_fusion_legs.py);
+measured on the hard suite's seeds 0, 1 and 3 and 51 protocol runs, it is left allowed
+(``benchmarks/fusion_sweep/hard_suite.md``).
 """
 
 from __future__ import annotations
@@ -162,10 +163,14 @@ class FusionConfig:
     #: scans before the view that makes it a leg.
     reacquire_static_scans: int = 3
     #: Whether an occlusion or a loss may end on another person's other leg: a detection
-    #: nearer a track seen this scan than the target's prediction, within ``leg_merge_m`` of
-    #: it. False: never. A person's legs 0.3 m apart are often two detections; the track takes
-    #: one, and the target's grown gate, with a look-alike 0.9 m beside, took the other.
-    reacquire_other_leg: bool = False
+    #: nearer a track measured this scan (born while the target was seen, farther than
+    #: ``leg_merge_m`` from it, and not stood) than the target's prediction, within
+    #: ``leg_merge_m`` of it. A person's legs 0.3 m apart are often two detections; the track
+    #: takes one, and the target's grown gate, with a look-alike 0.8-1.2 m beside a hidden
+    #: target, took the other. False refuses it, but on the paper route a track born on the
+    #: target's own leg at a corner then keeps the target from its other leg (a run lost at
+    #: 22 m of 38 and a false positive): allowed by default, for crowds beside the person.
+    reacquire_other_leg: bool = True
     #: While occluded with no one near, the target's own leg detection (the association's,
     #: inside the gate) is taken back without asking rho or the camera, as while tracking.
     reacquire_own_leg: bool = True

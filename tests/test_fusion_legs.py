@@ -293,7 +293,8 @@ def test_a_hidden_target_is_not_found_on_the_other_leg_of_someone_beside(
         rig: Rig, beside_m: float, ahead_m: float) -> None:
     # a look-alike (no camera: no appearance to tell them apart) walks beside the target, whose
     # legs are hidden for 1.5 s; the look-alike's legs are often two detections, its track
-    # takes one, and the target's grown gate reaches the other
+    # takes one, and the target's grown gate reaches the other unless reacquire_other_leg is
+    # false (allowed by default: on the paper route it costs more than it saves)
     beside = Walker((1.3 + ahead_m, beside_m), (0.5, 0.0))
     crowd = Crowd(others=(beside,), hidden_s=(1.5, 3.0), n_frames=45)
     frames = crowd_frames(crowd, rig)
@@ -308,11 +309,11 @@ def test_a_hidden_target_is_not_found_on_the_other_leg_of_someone_beside(
                 out.append(f.index)
         return out
 
-    steps = run(frames, rig)
+    steps = run(frames, rig, "fusion.reacquire_other_leg=false")
     assert wrong(steps) == []
     assert all(s.state is State.OCCLUDED for s in steps[15:30])
     assert all(s.state is State.TRACKING for s in steps[31:])
-    assert wrong(run(frames, rig, "fusion.reacquire_other_leg=true"))  # allowed, it is taken
+    assert wrong(run(frames, rig))  # allowed (the default), it is taken
 
 
 def swapped_colours(frames: list[Frame], start: int) -> list[Frame]:
