@@ -18,7 +18,8 @@ Cache layout under the batch folder ``DIR``:
   once, not once per unit or per batch.
 
 A unit's key is the SHA-256 of the recording hash, the tracker, its effective config, the frames
-and scoring configs, the seed and the replay version: change any of them and the unit reruns.
+and scoring configs, the seed, the replay version and the code (``manifest.code_sha256``): change
+any of them and the unit reruns.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from replay import __version__
 from replay.atomic import atomic_path, atomic_write_text
 from replay.config import ReplayConfig, config_hash, replay_config_from_dict, to_dict
 from replay.errors import OutputError, ReplayError, SourceError
-from replay.manifest import recording_files, recording_hash
+from replay.manifest import code_sha256, recording_files, recording_hash
 from replay.threads import pin_threads
 
 log = logging.getLogger("replay.batch")
@@ -202,7 +203,8 @@ class Unit:
 
 def unit_key(recording_sha256: str, tracker: str, cfg: ReplayConfig, *,
              annotations_sha256: str | None = None) -> str:
-    """The cache key of a unit: everything its outputs depend on (annotations score runs too)."""
+    """The cache key of a unit: everything its outputs depend on (annotations score runs too,
+    and the code: a folder resumed after the trackers changed runs its units again)."""
     payload = {
         "recording_sha256": recording_sha256,
         "annotations_sha256": annotations_sha256,
@@ -212,6 +214,7 @@ def unit_key(recording_sha256: str, tracker: str, cfg: ReplayConfig, *,
         "scoring": to_dict(cfg.scoring),
         "seed": cfg.seed,
         "replay_version": __version__,
+        "code_sha256": code_sha256(),
     }
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()

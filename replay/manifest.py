@@ -1,11 +1,12 @@
 """Provenance: recording hashes and the manifest every output carries.
 
-A manifest names the recording hash, the config, the replay version and the seed.
+A manifest names the recording hash, the config, the replay version, the code and the seed.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import hashlib
 import json
 import platform
@@ -64,6 +65,26 @@ def recording_hash(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def tree_sha256(root: Path) -> str:
+    """SHA-256 over the files under ``root`` (each relative name and bytes, in name order),
+    compiled Python left out: it differs between machines for the same sources."""
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*")):
+        if not f.is_file() or "__pycache__" in f.parts or f.suffix in (".pyc", ".pyo"):
+            continue
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@functools.cache
+def code_sha256() -> str:
+    """The replay package's :func:`tree_sha256`. The version stays 0.1.0 from commit to
+    commit; this names the code that made an output, so a cache never hands back another
+    code's result as this code's."""
+    return tree_sha256(Path(__file__).resolve().parent)
+
+
 def dependency_versions() -> dict[str, str | None]:
     """Installed versions: python, ``opencv`` (whichever OpenCV wheel is installed) and the
     packages of DEPENDENCIES; each of REQUIRED is present, ``None`` when not installed."""
@@ -105,6 +126,7 @@ def manifest(*, recording_sha256: str | None, config: Any, seed: int) -> dict[st
 
     return {
         "replay_version": __version__,
+        "code_sha256": code_sha256(),
         "dependencies": dependency_versions(),
         "seed": seed,
         "recording_sha256": recording_sha256,

@@ -72,6 +72,7 @@ from replay.batch import (
 )
 from replay.config import ReplayConfig, apply_overrides
 from replay.errors import ConfigError, ReplayError
+from replay.manifest import code_sha256
 
 log = logging.getLogger("replay.protocol")
 
@@ -205,8 +206,9 @@ def steps_file(path: Path) -> Path:
 
 
 def _fingerprint(scenario: Any, duration_s: float | None, follow_config: Any = None) -> str:
-    # Scenarios and configs are frozen dataclasses of plain values: their repr is stable.
-    extra = "" if follow_config is None else f"|{follow_config!r}"
+    # Scenarios and configs are frozen dataclasses of plain values: their repr is stable. A
+    # closed-loop recording is the tracker's drive too, so it is made again when the code changes.
+    extra = "" if follow_config is None else f"|{follow_config!r}|{code_sha256()}"
     return hashlib.sha256(f"{scenario!r}|{duration_s!r}{extra}".encode()).hexdigest()
 
 

@@ -102,6 +102,13 @@ def test_unit_key_follows_tracker_config_scoring_and_recording() -> None:
         unit_key("abc", "mil", cfg)
 
 
+def test_unit_key_follows_the_code(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The version does not change between commits; a cached unit of other code is not reused."""
+    key = unit_key("abc", "alg1", ReplayConfig())
+    monkeypatch.setattr("replay.batch.code_sha256", lambda: "0" * 64)
+    assert unit_key("abc", "alg1", ReplayConfig()) != key
+
+
 def test_a_failing_unit_is_reported_and_never_marked_done(tmp_path: Path) -> None:
     bad = tmp_path / "broken.mcap"
     bad.write_bytes(b"not an mcap file")

@@ -242,6 +242,21 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     state_file.write_text(json.dumps(state))
     assert protocol_status(out).recordings_done == 4
 
+def test_a_closed_loop_recording_follows_the_code_an_open_loop_one_does_not(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A closed-loop recording is the tracker's drive: other code makes it again. An open-loop
+    one is the simulator's alone and stays cached; its units follow the code (unit_key)."""
+    from replay.protocol import _fingerprint
+    from replay.sim.suites import suite
+
+    sc = next(iter(suite("paper", runs=1, seed=0)))
+    follow = ReplayConfig().tracker("mil")
+    open_fp, closed_fp = _fingerprint(sc, None), _fingerprint(sc, None, follow)
+    monkeypatch.setattr("replay.protocol.code_sha256", lambda: "0" * 64)
+    assert _fingerprint(sc, None) == open_fp
+    assert _fingerprint(sc, None, follow) != closed_fp
+
+
 def test_parts_merge_into_the_table_of_one_protocol(tmp_path: Path) -> None:
     """Two seed ranges merged give the table, rows and manifest of the protocol run at once;
     parts of another protocol, or overlapping ones, are refused with one line."""

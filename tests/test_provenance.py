@@ -10,7 +10,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from replay.config import ReplayConfig, config_hash
-from replay.manifest import PARQUET_KEY, REQUIRED, dependency_versions, read_parquet_manifest
+from replay.manifest import (
+    PARQUET_KEY,
+    REQUIRED,
+    code_sha256,
+    dependency_versions,
+    read_parquet_manifest,
+    tree_sha256,
+)
 from replay.runner import run_replay
 from replay.writers import BagFormat
 from tests.bags import BagSpec, tiago_bag
@@ -55,3 +62,24 @@ def test_tables_carry_the_manifest_and_stay_byte_identical(
     assert man["dependencies"] == summary["manifest"]["dependencies"]
     assert man["trackers"] == ["alg1"]
     assert PARQUET_KEY in (pq.read_schema(a).metadata or {})
+
+
+def test_every_manifest_names_the_code(two_runs: tuple[Path, Path]) -> None:
+    man = json.loads((two_runs[0] / "summary.json").read_text())["manifest"]
+    assert man["code_sha256"] == code_sha256()
+    assert len(code_sha256()) == 64
+
+
+def test_the_code_hash_follows_the_sources_but_not_compiled_files(tmp_path: Path) -> None:
+    (tmp_path / "pkg" / "sub").mkdir(parents=True)
+    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "sub" / "b.toml").write_text("k = 2\n")
+    before = tree_sha256(tmp_path / "pkg")
+    (tmp_path / "pkg" / "__pycache__").mkdir()
+    (tmp_path / "pkg" / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0\1")
+    assert tree_sha256(tmp_path / "pkg") == before
+    (tmp_path / "pkg" / "a.py").write_text("x = 2\n")
+    changed = tree_sha256(tmp_path / "pkg")
+    assert changed != before
+    (tmp_path / "pkg" / "a.py").rename(tmp_path / "pkg" / "c.py")  # same bytes, another name
+    assert tree_sha256(tmp_path / "pkg") not in (before, changed)
