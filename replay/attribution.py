@@ -27,7 +27,10 @@ common cause of its parts. The causes are tried in this order:
 
 The detail names the terms that tipped it: for a false positive the differences truth - chosen
 of the weighted terms (n6 + n7 as ``camera``), largest first ("n0 +9.1, camera +0.4"); for a loss
-the truth's own largest terms ("n0 37.0, n3 4.0"), which kept it over the threshold.
+the truth's own largest terms ("n0 37.0, n3 4.0"), which kept it over the threshold. For a
+tracker that reports its person tracks (``hyp_*`` columns: fusion, legs) it also says when
+another of its own tracks held the person at the onset ("the person held by track 4, born 0.8 s
+before, 0.53 m from the target"): the identity split, not the objective, is then what to look at.
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ MIN_RETURNS = 3
 CAMERA_MARGIN = 3.0
 #: How many tipping terms the detail names.
 TOP_TERMS = 3
+#: A non-target track this near the truth, nearer than the target's, holds the person.
+HELD_M = 0.35
 
 
 @dataclass(frozen=True)
@@ -153,10 +158,59 @@ def _blind(df: pd.DataFrame, i: int, kind: str) -> str:
     return ""
 
 
+def _hyps(df: pd.DataFrame, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row i's person tracks: ids, (N, 2) positions, target flags (empty when not reported)."""
+    if not {"hyp_id", "hyp_x_m", "hyp_y_m", "hyp_target"} <= set(df.columns):
+        return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0, bool)
+    ids, xs, ys, tg = (df[c].iloc[i] for c in ("hyp_id", "hyp_x_m", "hyp_y_m", "hyp_target"))
+    if ids is None or len(ids) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0, bool)
+    return (np.asarray(ids, np.int64), np.column_stack([np.asarray(xs, float),
+                                                        np.asarray(ys, float)]),
+            np.asarray(tg, bool))
+
+
+def held_by(df: pd.DataFrame, i: int, radius_m: float = HELD_M) -> str:
+    """Who held the person at row i when not the target: "the person held by track K, born
+    S s before, D m from the target", or '' (no tracks reported, no truth, or the target
+    nearest)."""
+    truth = np.array([_col(df, "truth_x_m")[i], _col(df, "truth_y_m")[i]])
+    ids, xy, target = _hyps(df, i)
+    if not np.isfinite(truth).all() or len(ids) == 0:
+        return ""
+    d = np.hypot(*(xy - truth).T)
+    others = np.flatnonzero(~target & (d <= radius_m))
+    if len(others) == 0:
+        return ""
+    k = int(others[np.argmin(d[others])])
+    if target.any() and d[target].min() <= d[k]:
+        return ""
+    kid = int(ids[k])
+    born = next(j for j in range(i + 1) if kid in _hyps(df, j)[0])
+    text = f"the person held by track {kid}"
+    age_s = (int(df["stamp_ns"].iloc[i]) - int(df["stamp_ns"].iloc[born])) / 1e9
+    text += f", born {age_s:.1f} s before"
+    b_ids, b_xy, b_target = _hyps(df, born)
+    if b_target.any():
+        at = b_xy[list(b_ids).index(kid)]
+        text += f", {float(np.hypot(*(at - b_xy[b_target][0]))):.2f} m from the target"
+    return text
+
+
 def cause_at(df: pd.DataFrame, i: int, kind: str, *, first_estimate: int | None,
              theta: float | None = None, camera_margin: float = CAMERA_MARGIN,
              min_returns: int = MIN_RETURNS) -> tuple[str, str]:
-    """The cause and detail of an episode of ``kind`` whose onset is row ``i``."""
+    """The cause and detail of an episode of ``kind`` whose onset is row ``i``, with who held
+    the person when another of the tracker's tracks did (not for ``init`` or ``occlusion``)."""
+    cause, detail = _cause_at(df, i, kind, first_estimate=first_estimate, theta=theta,
+                              camera_margin=camera_margin, min_returns=min_returns)
+    held = "" if cause in ("init", "occlusion") else held_by(df, i)
+    return cause, "; ".join(p for p in (detail, held) if p)
+
+
+def _cause_at(df: pd.DataFrame, i: int, kind: str, *, first_estimate: int | None,
+              theta: float | None, camera_margin: float,
+              min_returns: int) -> tuple[str, str]:
     state = str(df["state"].iloc[i]) if "state" in df.columns else ""
     if state == "init" or (kind == "false_positive" and first_estimate == i):
         return "init", ("never initialised" if state == "init"

@@ -124,6 +124,42 @@ def test_losses_compare_with_theta() -> None:
     assert (e2.cause, e2.detail) == ("scoring", "n0 37.0, n2 2.0")
 
 
+def _tracked(i: int, cls: str, hyps: dict[int, tuple[float, float]], target: int = 0,
+             **extra: Any) -> dict[str, Any]:
+    """A row of a tracker that reports its person tracks; the truth walks at (i * 0.1, 0)."""
+    ids = sorted(hyps)
+    return _row(i, cls, truth_x_m=i * 0.1, truth_y_m=0.0, hyp_id=ids,
+                hyp_x_m=[hyps[k][0] for k in ids], hyp_y_m=[hyps[k][1] for k in ids],
+                hyp_target=[k == target for k in ids], **extra)
+
+
+def test_a_loss_says_which_of_the_trackers_own_tracks_held_the_person() -> None:
+    # The target (track 0) follows the truth to frame 3; track 4 is born at frame 3 on the
+    # person, 0.5 m from the target (a turn's step), and holds the person while the target
+    # coasts straight on: the loss at frame 5 says so.
+    rows = [_tracked(i, "correct", {0: (i * 0.1, 0.0)}) for i in range(3)]
+    rows.append(_tracked(3, "correct", {0: (0.3, 0.0), 4: (0.3, 0.5)}))
+    rows.append(_tracked(4, "correct", {0: (0.4, 0.0), 4: (0.4, 0.1)}))
+    rows += [_tracked(i, "lost", {0: (i * 0.1, 0.6), 4: (i * 0.1, 0.05)}, state="occluded")
+             for i in (5, 6, 7)]
+    (e,) = episodes(_table(rows))
+    assert e.kind == "lost"
+    assert e.detail.endswith("; the person held by track 4, born 0.2 s before, 0.50 m from the "
+                             "target")
+    # the target nearest the truth, or no track near it: nothing is said
+    near = [_tracked(i, "lost", {0: (i * 0.1, 0.1), 4: (i * 0.1, 0.2)}, state="occluded")
+            for i in (5, 6, 7)]
+    far = [_tracked(i, "lost", {0: (i * 0.1, 0.9), 4: (i * 0.1, 0.5)}, state="occluded")
+           for i in (5, 6, 7)]
+    for lost in (near, far):
+        (e,) = episodes(_table([*rows[:5], *lost]))
+        assert "held by" not in e.detail
+    # an occlusion is an occlusion: the scan did not see the person, whoever is near
+    hidden = [{**r, "truth_returns": 0} for r in rows[5:]]
+    (e,) = episodes(_table([*rows[:5], *hidden]))
+    assert (e.cause, "held by" in e.detail) == ("occlusion", False)
+
+
 def test_trackers_without_rho_end_in_scoring() -> None:
     fp = _row(3, "false_positive", chosen=None, truth=None)
     (e,) = episodes(_table([*_good(3), fp, *_good(2, 4)]))
