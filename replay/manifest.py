@@ -51,30 +51,31 @@ def recording_files(path: str | Path) -> list[Path]:
     raise SourceError("no such file or folder", path=p)
 
 
-def recording_hash(path: str | Path) -> str:
-    """SHA-256 over a recording's bytes; for a folder, over each file's relative name and bytes."""
-    p = Path(path)
+def _files_sha256(files: list[Path], root: Path | None) -> str:
+    """SHA-256 over ``files`` in order: each one's name relative to ``root`` (when given) and
+    its bytes, read in chunks."""
     h = hashlib.sha256()
-    files = recording_files(p)
     for f in files:
-        if p.is_dir():
-            h.update(f.relative_to(p).as_posix().encode() + b"\0")
+        if root is not None:
+            h.update(f.relative_to(root).as_posix().encode() + b"\0")
         with open(f, "rb") as fh:
             while chunk := fh.read(_CHUNK):
                 h.update(chunk)
     return h.hexdigest()
 
 
+def recording_hash(path: str | Path) -> str:
+    """SHA-256 over a recording's bytes; for a folder, over each file's relative name and bytes."""
+    p = Path(path)
+    return _files_sha256(recording_files(p), p if p.is_dir() else None)
+
+
 def tree_sha256(root: Path) -> str:
-    """SHA-256 over the files under ``root`` (each relative name and bytes, in name order),
-    compiled Python left out: it differs between machines for the same sources."""
-    h = hashlib.sha256()
-    for f in sorted(root.rglob("*")):
-        if not f.is_file() or "__pycache__" in f.parts or f.suffix in (".pyc", ".pyo"):
-            continue
-        h.update(f.relative_to(root).as_posix().encode() + b"\0")
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    """SHA-256 over the files under ``root`` as :func:`recording_hash` hashes a folder, compiled
+    Python left out: it differs between machines for the same sources."""
+    files = [f for f in sorted(root.rglob("*")) if f.is_file() and "__pycache__" not in f.parts
+             and f.suffix not in (".pyc", ".pyo")]
+    return _files_sha256(files, root)
 
 
 @functools.cache

@@ -242,6 +242,7 @@ def test_closed_loop_protocol_drives_the_robot_with_each_tracker(tmp_path: Path)
     state_file.write_text(json.dumps(state))
     assert protocol_status(out).recordings_done == 4
 
+
 def test_a_closed_loop_recording_follows_the_code_an_open_loop_one_does_not(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A closed-loop recording is the tracker's drive: other code makes it again. An open-loop
