@@ -27,7 +27,9 @@ set from the failures of seed 0 (a turn through the lab door, sitting down) and 
 closed-loop runs with physical values, then measured on seeds 1 and 3
 (``benchmarks/fusion_sweep/hard_suite.md``). ``confirm_hits`` (M-of-N confirmation: a
 track measured once is dropped at its first miss) was set from a false positive of seed 1 and
-measured on seeds 0, 1 and 3. ``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is
+measured on seeds 0, 1 and 3. ``track_catch_up`` (a track that missed takes a free leg near its
+prediction before a new track starts there) was set from seed 1's passers-by and measured on
+seeds 0, 3 and 4. ``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is
 the target's; a track that never walked takes none of its legs) were set from the 22 m corner
 of open-loop protocol runs (seeds 28, 30 and 49) with physical values (a stride; a door
 frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whole protocol.
@@ -257,6 +259,13 @@ class FusionConfig:
     #: stride from the planted leg, before the filter's velocity or the stride line has
     #: turned (0: no such rule). A person beside the target was tracked before it got there.
     spawn_step_m: float = 0.7
+    #: A person track that missed this scan (measured at least ``confirm_hits`` times, not
+    #: one that has stood) takes a free leg within ``spawn_step_m`` of its prediction rather
+    #: than a new track starting there: at the laser's range edge one leg at a time is seen,
+    #: and a filter fed by the planted leg predicts the person standing while the next step
+    #: lands a stride ahead; a new track there took the person's identity over when the old
+    #: one ran out of coast (false: a new track starts).
+    track_catch_up: bool = True
     #: A person track nearer than this (m) to the measured target ...
     absorb_m: float = 0.3
     #: ... and moving with it (relative speed under this, m/s) was on its legs: dropped.

@@ -525,6 +525,36 @@ def test_a_track_measured_once_is_dropped_at_its_first_miss(rig: Rig) -> None:
     assert others_after_a_miss("fusion.confirm_hits=0") == [7, 8]
 
 
+def test_a_track_that_missed_takes_a_leg_near_its_prediction_by_hand(rig: Rig) -> None:
+    """At the laser's range edge a passer-by is seen one leg at a time: the filter fed by the
+    planted leg predicts them standing while the next step lands a stride ahead. That leg
+    continues the person's track rather than starting a second one (which took the person's
+    identity over when the first ran out of coast: a CLEAR MOT identity switch)."""
+    def tracks_after(*overrides: str, hits: int = 6, born_ns: int = 0) -> list[tuple[int, int]]:
+        t = create("fusion")
+        t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
+        assert isinstance(t, FusionTracker)
+        t._target = CvState.start((0.0, 0.0), 0.1, 0.1)  # far from everything here
+        t._stamp_ns = 500_000_000
+        stale = Track(1, CvState.start((10.3, 0.5), 0.12, 0.8), 400_000_000, origin=(10.3, 0.5),
+                      born_ns=born_ns, hits=hits, walked_m=0.1)
+        t._others = [stale]
+        t._next_id = 2
+        # its next step 0.6 m ahead (within spawn_step_m 0.7), and a leg 1.5 m away
+        dets = np.array([[9.7, 0.45], [10.3, -1.0]])
+        t._update_others(500_000_000, dets, np.ones(2, dtype=bool),
+                         np.full(2, -1, dtype=np.int64), {}, ())
+        return [(k.track_id, k.hits) for k in t._others]
+
+    # the step measures track 1 (one hit more); only the far leg starts a track (id 2)
+    assert tracks_after() == [(1, 7), (2, 1)]
+    assert tracks_after("fusion.track_catch_up=false") == [(1, 6), (2, 1), (3, 1)]
+    # a tentative track (fewer than confirm_hits measurements) was dropped at its miss; one
+    # that has stood for stood_s without walking (a door frame) takes no one's step
+    assert tracks_after(hits=1) == [(2, 1), (3, 1)]
+    assert tracks_after(born_ns=-2_000_000_000) == [(1, 6), (2, 1), (3, 1)]
+
+
 def test_it_waits_for_the_person_rather_than_start_on_a_wall(rig: Rig) -> None:
     # The first three scans miss the person and see only an object 1 m wide 0.9 m away at
     # bearings 10..80 deg (no person-sized cluster): alg1's nearest object is that object.

@@ -530,9 +530,10 @@ class FusionTracker:
                 continue
             out.append(t)
         mine = self._near_target(dets, step)
-        for j in range(len(dets)):
-            if owner[j] < 0 and eligible[j] and j not in used and not mine[j]:  # not its leg
-                out.append(self._new_track(dets[j], stamp_ns))
+        free = [j for j in range(len(dets))
+                if owner[j] < 0 and eligible[j] and j not in used and not mine[j]]  # not its leg
+        for j in self._catch_up(out, dets, free, stamp_ns):
+            out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
         self._remember(stamp_ns)
 
@@ -643,6 +644,32 @@ class FusionTracker:
         if step is not None and cfg.spawn_step_m > 0:
             out |= np.hypot(*(pts - step).T) <= cfg.spawn_step_m
         return out
+
+    def _catch_up(self, tracks: list[Track], dets: FloatArray, free: list[int],
+                  stamp_ns: int) -> list[int]:
+        """Let the tracks that missed this scan take free legs near their prediction
+        (``track_catch_up``), nearest pairs first, each at most one; ``tracks`` is updated in
+        place. The free detections left, where new tracks start."""
+        cfg = self._cfg
+        if not cfg.track_catch_up or cfg.spawn_step_m <= 0 or not free:
+            return free
+        late = [k for k, t in enumerate(tracks) if t.last_seen_ns < stamp_ns
+                and t.hits >= max(cfg.confirm_hits, 1) and not self._stood(t)]
+        if not late:
+            return free
+        pred = np.array([tracks[k].state.position for k in late])
+        d = np.hypot(*(pred[:, None, :] - dets[free][None, :, :]).transpose(2, 0, 1))
+        left = list(free)
+        for flat in np.argsort(d, axis=None, kind="stable"):
+            a, b = divmod(int(flat), len(free))
+            if d[a, b] > cfg.spawn_step_m:
+                break
+            k, j = late[a], free[b]
+            if j in left and tracks[k].last_seen_ns < stamp_ns:
+                t = tracks[k]
+                tracks[k] = t.measured(t.state.update(dets[j], cfg.meas_std_m), stamp_ns)
+                left.remove(j)
+        return left
 
     def _new_track(self, xy: FloatArray, stamp_ns: int) -> Track:
         """A person track started on a detection at ``xy`` (world frame), with the next id."""
