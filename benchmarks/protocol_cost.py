@@ -14,6 +14,11 @@ The projection scales these by the full protocol's simulated seconds (``replay p
 ``--runs 50``: 200 recordings, 100 per speed, each the whole route) and divides by 2 cores,
 as if both were free; the targets are 1.5 h open loop and 3 h closed loop (DESIGN 15).
 
+OpenCV's TrackerMIL updates (``SafeMil.update``: alg1's and fusion's camera tracker, mil's
+laser-image tracker) are timed apart, in the units and inside the closed-loop simulations: alg1
+and mil must keep the paper's MIL parameters (DESIGN 6), so their share is a floor that no
+change on replay's side lowers, and the projection prints it.
+
     python benchmarks/protocol_cost.py [--duration-s 20] [-t alg1 -t mil] [--renderer auto]
 """
 
@@ -43,8 +48,37 @@ from replay.sim.record import Simulation, simulate
 from replay.sim.render import resolve
 from replay.sim.suites import suite
 from replay.trackers import create
+from replay.trackers.camera import SafeMil
 
+#: Trackers whose TrackerMIL keeps the paper's parameters whatever replay does (DESIGN 6).
+PAPER_MIL = ("alg1", "mil")
 WORKER_START = "import replay.batch, replay.runner, replay.trackers, replay.sim.record, cv2"
+
+
+class MilClock:
+    """CPU seconds spent inside ``SafeMil.update`` while installed (every tracker's MIL)."""
+
+    def __init__(self) -> None:
+        self.s = 0.0
+        self.updates = 0
+        self._orig = SafeMil.update
+
+    def __enter__(self) -> MilClock:
+        orig, clock = self._orig, self
+
+        def timed(mil: SafeMil, image: Any) -> Any:
+            t0 = time.process_time()
+            try:
+                return orig(mil, image)
+            finally:
+                clock.s += time.process_time() - t0
+                clock.updates += 1
+
+        SafeMil.update = timed  # type: ignore[method-assign, assignment]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        SafeMil.update = self._orig  # type: ignore[method-assign]
 
 
 def cpu(fn: Any, *args: Any, **kwargs: Any) -> tuple[float, Any]:
@@ -92,7 +126,8 @@ def unit_split(rec: Path, col: Column, cfg: ReplayConfig, tmp: Path) -> dict[str
     reading, (frames, rig) = cpu(read)
     tracker = create(col.tracker)
     tracker.reset(rig, ccfg.tracker(col.tracker))
-    stepping, steps = cpu(lambda: [tracker.step(f) for f in frames])
+    with MilClock() as mil:
+        stepping, steps = cpu(lambda: [tracker.step(f) for f in frames])
     total, run = cpu(run_replay, rec, [col.tracker], ccfg, out_dir=tmp / col.label, sinks=(),
                      isolate=False)
     radius = ccfg.scoring.fp_radius_m
@@ -105,7 +140,7 @@ def unit_split(rec: Path, col: Column, cfg: ReplayConfig, tmp: Path) -> dict[str
     scoring, _ = cpu(score)
     rest = max(0.0, total - reading - stepping - scoring)
     return {"reading": reading, "tracker": stepping, "scoring": scoring, "rest": rest,
-            "total": total, "frames": len(frames)}
+            "total": total, "frames": len(frames), "mil": mil.s, "mil_updates": mil.updates}
 
 
 def main() -> None:
@@ -141,24 +176,30 @@ def main() -> None:
         print(f"simulation, oracle robot: {open_rate:.3f} CPU s per simulated s "
               f"({1 / open_rate:.2f}x real time)")
         closed_rate: dict[str, float] = {}
+        closed_mil: dict[str, float] = {}
         for col in cols:
             driven = dataclasses.replace(sc, robot=dataclasses.replace(sc.robot,
                                                                        follow=col.tracker))
-            c_cpu, _ = cpu(simulate, driven, tmp / "closed" / col.label, duration_s=d,
-                           renderer=renderer,
-                           follow_config=col.config(cfg).tracker(col.tracker),
-                           keep_steps=True)
+            with MilClock() as mil:
+                c_cpu, _ = cpu(simulate, driven, tmp / "closed" / col.label, duration_s=d,
+                               renderer=renderer,
+                               follow_config=col.config(cfg).tracker(col.tracker),
+                               keep_steps=True)
             closed_rate[col.label] = max(0.0, c_cpu - setup_s) / made.duration_s
+            closed_mil[col.label] = mil.s / made.duration_s
             print(f"simulation, {col.label} driving: {closed_rate[col.label]:.3f} CPU s per "
-                  f"simulated s ({1 / closed_rate[col.label]:.2f}x real time)")
+                  f"simulated s ({1 / closed_rate[col.label]:.2f}x real time; MIL updates "
+                  f"{mil.s / max(c_cpu, 1e-9):.0%})")
         units: dict[str, dict[str, float]] = {}
         print(f"\nreplay unit per {made.duration_s:g} s recording, CPU s (and share):")
         for col in cols:
             u = units[col.label] = unit_split(made.path, col, cfg, tmp / "runs")
             parts = "  ".join(f"{k} {u[k]:.2f} ({u[k] / u['total']:.0%})"
                               for k in ("reading", "tracker", "scoring", "rest"))
+            mil_ms = 1000 * u["mil"] / max(u["mil_updates"], 1)
             print(f"  {col.label:>12}: {parts}  total {u['total']:.2f} "
-                  f"+ process start {start:.2f}")
+                  f"+ process start {start:.2f}; MIL updates {u['mil']:.2f} "
+                  f"({u['mil'] / u['total']:.0%}, {u['mil_updates']:.0f} x {mil_ms:.1f} ms)")
     n = len(full)
     unit_cpu = sum(n * start + full_s * u["total"] / made.duration_s for u in units.values())
     # closed loop: the unit scores the steps the simulation kept, its tracker does not run again
@@ -166,13 +207,21 @@ def main() -> None:
                       for u in units.values())
     sim_open = n * (start + setup_s) + full_s * open_rate
     sim_closed = sum(n * (start + setup_s) + full_s * r for r in closed_rate.values())
+    paper = {c.label for c in cols if c.tracker in PAPER_MIL}
+    mil_open = {k: full_s * u["mil"] / made.duration_s for k, u in units.items()}
+    mil_closed = {k: full_s * r for k, r in closed_mil.items()}
     print(f"\nfull protocol: {n} scenarios, {full_s:.0f} simulated s, {len(cols)} columns; "
           f"projected wall time on {PROJECTED_CORES} cores:")
-    for loop, sim_total, unit_total, target in (("open", sim_open, unit_cpu, 1.5),
-                                                ("closed", sim_closed, unit_closed, 3.0)):
+    for loop, sim_total, unit_total, mil_total, target in (
+            ("open", sim_open, unit_cpu, mil_open, 1.5),
+            ("closed", sim_closed, unit_closed, mil_closed, 3.0)):
         hours = (sim_total + unit_total) / PROJECTED_CORES / 3600
+        floor = sum(v for k, v in mil_total.items() if k in paper)
         print(f"  {loop:>6} loop: simulation {sim_total / 3600:.2f} CPU h + units "
-              f"{unit_total / 3600:.2f} CPU h -> {hours:.2f} h (target {target:g} h)")
+              f"{unit_total / 3600:.2f} CPU h -> {hours:.2f} h (target {target:g} h); "
+              f"TrackerMIL updates alone {sum(mil_total.values()) / 3600:.2f} CPU h -> "
+              f"{sum(mil_total.values()) / PROJECTED_CORES / 3600:.2f} h, of which the "
+              f"paper's MIL ({', '.join(sorted(paper))}) {floor / PROJECTED_CORES / 3600:.2f} h")
 
 
 if __name__ == "__main__":
