@@ -254,6 +254,13 @@ class FusionConfig:
     #: ... and while it is slower than ``walking_speed_mps``, within this (m) of it (its
     #: estimate may lag its legs when it slows down).
     spawn_still_m: float = 0.7
+    #: ... cut, while it walked and its legs last parted within ``stride_memory_s``, to
+    #: ``leg_lateral_m`` across that stride: a walking target measured on its planted leg
+    #: slows in its filter under ``walking_speed_mps`` while its legs still part along its
+    #: way, and a passer-by's foot 0.6 m beside it started no track and was taken for its leg
+    #: (false: the whole disc). Not at the start, before it walked: there a person beside it
+    #: is paired as one before its feet start tracks of their own.
+    still_stride_cut: bool = True
     #: ... and when one leg measured the target, within this (m) of that leg whatever the
     #: heading: at a corner the first step of the turn lands across the old heading, up to a
     #: stride from the planted leg, before the filter's velocity or the stride line has
@@ -274,6 +281,15 @@ class FusionConfig:
     #: rather than coasting with a gate grown from its unknown velocity, which let it jump
     #: onto the next leg that passed (often the target's). 0 or 1: every track coasts.
     confirm_hits: int = 2
+    #: While someone is near the target (not isolated), a detection that moved across the
+    #: target's way (its heading; standing, its recent stride) faster than this (m/s) since
+    #: the nearest detection of the scan before (within ``leg_merge_m`` / 2) is not the
+    #: target's: a crosser's swinging foot moves 2-3 m/s across it, the target's own feet
+    #: along it (inf: no such rule).
+    cross_leg_mps: float = 1.5
+    #: ... and at least this many times more across it than along it (a filter's heading
+    #: 30 deg off makes a step along the way as much across it as along).
+    cross_leg_ratio: float = 2.0
 
     # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
     #: Use it: when the target's first detection is a leg, only leg clusters measure the target,
@@ -334,6 +350,8 @@ class FusionConfig:
         _check(self.walking_speed_mps >= 0 and self.leg_lateral_m > 0 and self.radial_lateral_m > 0,
                "bad walking/lateral")
         _check(self.confirm_hits >= 0, "confirm_hits must be >= 0")
+        _check(self.cross_leg_mps > 0 and self.cross_leg_ratio >= 0,
+               "cross_leg_mps must be > 0 (inf: no such rule), cross_leg_ratio >= 0")
         _check(min(self.spawn_clear_m, self.spawn_still_m, self.spawn_step_m, self.absorb_m,
                    self.absorb_rel_mps) >= 0, "bad spawn_clear_m/spawn_still_m/absorb_m")
         _check(0 <= self.p_leg_min <= 1, "p_leg_min must be in [0, 1]")

@@ -205,6 +205,21 @@ def test_where_the_target_s_other_leg_may_be_by_hand(rig: Rig) -> None:
     # slower than walking: within spawn_still_m 0.7 (0.6, 0.3): 0.671; (0.5, 0.6): 0.781
     t._target = CvState(np.array([0.0, 0.0, 0.1, 0.0]), np.eye(4) * 0.01)
     assert t._near_target(pts).tolist() == [False, False, False, False, True, False]
+    # ... and, when it walked and its legs last parted along x within stride_memory_s, within
+    # leg_lateral_m 0.35 across that line: a passer-by's foot 0.6 m beside a target its
+    # filter slowed is no leg of the target's, whatever spawn_still_m says
+    beside = np.array([[0.6, 0.3], [0.1, -0.6]])  # 0.671 and 0.608 from it, 0.3 and 0.6 across
+    assert t._near_target(beside).tolist() == [True, True]
+    t._stride, t._stride_ns = np.array([1.0, 0.0]), t._stamp_ns
+    assert t._near_target(beside).tolist() == [True, True]  # at the start: it never walked
+    t._walked_ns = t._stamp_ns
+    assert t._near_target(beside).tolist() == [True, False]
+    t._stamp_ns += 1_100_000_000  # 1.1 s later, over stride_memory_s: the whole disc again
+    t._stride_ns = t._stamp_ns
+    assert t._near_target(beside).tolist() == [True, True]
+    t._walked_ns = t._stamp_ns
+    t._cfg = dataclasses.replace(t._cfg, still_stride_cut=False)
+    assert t._near_target(beside).tolist() == [True, True]
 
 
 def test_a_track_that_never_walked_takes_none_of_the_target_s_legs_by_hand(rig: Rig) -> None:
@@ -582,3 +597,44 @@ def test_it_waits_for_the_person_rather_than_start_on_a_wall(rig: Rig) -> None:
     assert truth is not None
     assert truth.target_xy_m is not None
     assert distance(first.target_xy_m, in_laser(frames[0], rig, truth.target_xy_m)) > 0.5
+
+
+def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: Rig) -> None:
+    """A look-alike crossing 0.4 m behind the target hides its legs; its swinging foot, moving
+    2.8 m/s across the target's way, lands right behind it, and the target took it for its
+    own leg (a false positive). While someone is near, a detection that moved across the
+    target's way faster than ``cross_leg_mps`` since the scan before is another person's."""
+    def crossing(*overrides: str, near: bool = True, vel: tuple[float, float] = (0.7, 0.0),
+                 stride: tuple[float, float] | None = None,
+                 dets: list[list[float]] | None = None) -> list[bool]:
+        t = create("fusion")
+        t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
+        assert isinstance(t, FusionTracker)
+        t._stamp_ns = 100_000_000
+        t._target = CvState(np.array([6.2, 0.0, *vel]), np.eye(4) * 0.01)
+        if stride is not None:
+            t._stride, t._stride_ns = np.array(stride), t._stamp_ns
+        if near:  # the crosser's track on its trailing foot, 0.54 m from the target
+            t._others = [Track(1, CvState.start((5.9, -0.45), 0.12, 0.8), 100_000_000,
+                               origin=(5.9, -0.5), born_ns=0, hits=5)]
+        # the scan before (0.1 s): the target's own leg, the crosser's two feet, a leg beside
+        t._prev = (0, np.array([[6.24, 0.04], [5.75, -0.22], [5.96, -0.53], [6.3, -0.5]]))
+        # now: the crosser's swinging foot 0.28 m across (2.8 m/s); its planted foot; the
+        # target's leg 0.21 m along; the leg beside 0.1 m across (1 m/s, under 1.5 m/s)
+        now = [[5.76, 0.06], [5.96, -0.52], [6.45, 0.06], [6.3, -0.6]] if dets is None else dets
+        return t._crossing(np.array(now), 100_000_000).tolist()
+
+    assert crossing() == [True, False, False, False]  # walking along +x
+    assert crossing(near=False) == [False] * 4  # alone, nothing to tell it from
+    assert crossing("fusion.cross_leg_mps=inf") == [False] * 4
+    assert crossing("fusion.cross_leg_mps=3.0") == [False] * 4  # 2.8 m/s is under it
+    # walking along +y, the swinging foot moves along its way, and the target's leg across
+    assert crossing(vel=(0.0, 0.7)) == [False, False, True, False]
+    # standing, the way is the line its legs last parted along; with none, there is no way
+    assert crossing(vel=(0.0, 0.0), stride=(1.0, 0.0)) == [True, False, False, False]
+    assert crossing(vel=(0.0, 0.0)) == [False] * 4
+    # a heading 30 deg off (the filter's, pulled by a back leg): the target's 0.34 m step is
+    # 0.17 m across it, over 1.5 m/s x 0.1 s, but more along it than across
+    off = (0.7 * np.cos(np.radians(30)), 0.7 * np.sin(np.radians(30)))
+    assert crossing(vel=off, dets=[[6.58, 0.04]]) == [False]
+    assert crossing(vel=(0.0, 0.7), dets=[[6.58, 0.04]]) == [True]

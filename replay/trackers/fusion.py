@@ -191,11 +191,14 @@ class FusionTracker:
         self._legs = False
         self._stride: FloatArray | None = None  # world frame, see _stride_axis
         self._stride_ns = 0
+        self._walked_ns: int | None = None  # when the target last walked (walking_speed_mps)
         #: (stamp, (world-frame centroids, leg flags)) of the person-sized clusters of the
         #: recent scans, and of this one
         self._recent: deque[tuple[int, tuple[FloatArray, npt.NDArray[np.bool_]]]] = deque()
         self._cents: tuple[FloatArray, npt.NDArray[np.bool_]] = (
             np.zeros((0, 2)), np.zeros(0, dtype=bool))
+        #: (stamp, world-frame detections) of the last scan, for ``_crossing``
+        self._prev: tuple[int, FloatArray] | None = None
 
     # ------------------------------------------------------------------ frames
 
@@ -348,9 +351,11 @@ class FusionTracker:
         idx = np.flatnonzero(eligible)
         states = [self._target] + [t.state for t in self._others]
         gates = [self._gate_chi2] + [self._track_chi2] * len(self._others)
+        crossing = self._crossing(dets, frame.stamp_ns)
+        allowed = self._leashed(dets[idx])
+        allowed[0] &= ~crossing[idx]
         pairs = {ti: int(idx[dj]) for ti, dj in
-                 assign(states, dets[idx], cfg.meas_std_m, gates,
-                        self._leashed(dets[idx])).items()}
+                 assign(states, dets[idx], cfg.meas_std_m, gates, allowed).items()}
         owner = np.full(len(dets), -1, dtype=np.int64)
         for ti, dj in pairs.items():
             owner[dj] = ti
@@ -368,8 +373,8 @@ class FusionTracker:
         cand_w = self._world(px_to_laser(cand, cfg.lrf))
         was = self._state
         near = nearest(cand_w, dets, cfg.own_radius_m)
-        why, mine = self._reasons(scored, cand_w, dets, near, eligible, owner, pairs.get(0, -1),
-                                  was)
+        why, mine = self._reasons(scored, cand_w, dets, near, eligible, owner, crossing,
+                                  pairs.get(0, -1), was)
         rho = scored.rho
         ok = np.flatnonzero(why == 0)
         pick = ok[mine[ok]] if mine[ok].any() else ok  # the target's own detection first
@@ -403,6 +408,8 @@ class FusionTracker:
             dets[j], math.hypot(cfg.meas_std_m, cfg.single_leg_std_m) if one else cfg.meas_std_m)
         self._remember_stride(found, j)
         self._last_seen_ns = frame.stamp_ns
+        if float(np.hypot(*self._target.velocity)) >= cfg.walking_speed_mps:
+            self._walked_ns = frame.stamp_ns
         used = {pairs[0]} if 0 in pairs else set()
         used.add(j)
         self._update_others(frame.stamp_ns, dets, eligible, owner, pairs, used,
@@ -424,25 +431,27 @@ class FusionTracker:
         )
 
     def _reasons(self, scored: Scored, cand_w: FloatArray, dets: FloatArray, near: IntArray,
-                 eligible: npt.NDArray[np.bool_], owner: IntArray, assigned: int,
+                 eligible: npt.NDArray[np.bool_], owner: IntArray,
+                 crossing: npt.NDArray[np.bool_], assigned: int,
                  was: State) -> tuple[IntArray, npt.NDArray[np.bool_]]:
         """Per candidate, the index in REASONS of the first test it fails (0: accepted), and
         whether it lies on the target's own detection (the one associated with it).
 
-        A candidate must lie on a detection (``near``). While tracking, rho is not asked of a
-        candidate on the target's associated leg detection (the gate, the association and the
-        leg classifier have spoken), nor, while the target stands still, of one on any
-        unowned detection within ``hold_radius_m`` of the prediction; while occluded the laser
-        is not asked either, but the camera must match, unless no one is near and
+        A candidate must lie on a detection (``near``), not another person's (``owner``) nor one
+        that moved across the target's way (``crossing``, ``_crossing``). While tracking, rho is
+        not asked of a candidate on the target's associated leg detection (the gate, the
+        association and the leg classifier have spoken), nor, while the target stands still, of
+        one on any unowned detection within ``hold_radius_m`` of the prediction; while occluded
+        the laser is not asked either, but the camera must match, unless no one is near and
         ``reacquire_own_leg`` (a person turning through a door close to the robot may not look
-        like S for seconds) and the detection is within ``own_leg_radius_m`` of the
-        prediction. Lost, both are asked.
+        like S for seconds) and the detection is within ``own_leg_radius_m`` of the prediction.
+        Lost, both are asked.
         """
         cfg = self._cfg
         why = np.zeros(len(cand_w), dtype=np.int64)
         laser, rho = scored.laser_rho, scored.rho
         owners = np.append(owner, -1)  # near = -1 (no cluster) reads the appended -1
-        other = owners[near] > 0
+        other = (owners[near] > 0) | np.append(crossing, False)[near]
         ok_det = np.append(eligible, False)[near]
         mine = (near >= 0) & (near == assigned)
         # how far each candidate's detection is from the prediction (inf: on no detection)
@@ -535,6 +544,7 @@ class FusionTracker:
         for j in self._catch_up(out, dets, free, stamp_ns):
             out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
+        self._prev = (stamp_ns, dets.copy())
         self._remember(stamp_ns)
 
     def _remember(self, stamp_ns: int) -> None:
@@ -600,6 +610,41 @@ class FusionTracker:
         out[:-1] = ((d <= cfg.leg_merge_m) & (d < to_pred[:, None])).any(axis=1)
         return out
 
+    def _crossing(self, dets: FloatArray, stamp_ns: int) -> npt.NDArray[np.bool_]:
+        """Per detection, whether it moved across the target's way faster than
+        ``cross_leg_mps``, and ``cross_leg_ratio`` times more across than along it, since its
+        nearest detection of the last scan (within ``leg_merge_m`` / 2); only while someone is
+        near (``_isolated``) and the way is known (``_way``). A crosser's swinging foot passes
+        behind or before the target 2-3 m/s across its way, where the target's own feet move
+        along it (beside someone, the filter's heading may be 30 deg off, and a 0.25 m step
+        along the way then moves as much across it)."""
+        cfg = self._cfg
+        out = np.zeros(len(dets), dtype=bool)
+        if not math.isfinite(cfg.cross_leg_mps) or self._prev is None or len(dets) == 0:
+            return out
+        t0, prev = self._prev
+        dt = (stamp_ns - t0) / 1e9
+        h = self._way()
+        if dt <= 0 or len(prev) == 0 or h is None or self._isolated():
+            return out
+        d = np.hypot(*(dets[:, None, :] - prev[None, :, :]).transpose(2, 0, 1))
+        k = np.argmin(d, axis=1)
+        follows = d[np.arange(len(dets)), k] <= cfg.leg_merge_m / 2
+        move = dets - prev[k]
+        across = np.abs(move[:, 0] * h[1] - move[:, 1] * h[0])
+        along = np.abs(move @ h)
+        return np.asarray(follows & (across > cfg.cross_leg_mps * dt) &
+                          (across > cfg.cross_leg_ratio * along))
+
+    def _way(self) -> FloatArray | None:
+        """The line the target walks along (world frame, unit): its heading while it walks
+        (``walking_speed_mps``), else its recent stride (``_recent_stride``), else None. Not
+        the stride while it walks: a crosser's foot paired with the target's back leg gives
+        a stride across the way."""
+        v = self._target.velocity
+        speed = float(np.hypot(*v))
+        return v / speed if speed >= self._cfg.walking_speed_mps else self._recent_stride()
+
     def _leashed(self, dets: FloatArray) -> npt.NDArray[np.bool_]:
         """Which (target + other tracks) x ``dets`` pairs the association may make: a track
         started on something that had stood there (``Track.fixed``: a door frame, a chair leg)
@@ -622,7 +667,9 @@ class FusionTracker:
                      step: FloatArray | None = None) -> npt.NDArray[np.bool_]:
         """Where the target's other leg may be: while it walks, within ``spawn_clear_m`` along
         its heading or its last stride (``_recent_stride``) and ``leg_lateral_m`` across it (legs
-        part along the way one faces), else within ``spawn_still_m``; and, when one leg at
+        part along the way one faces), else within ``spawn_still_m`` (and, with
+        ``still_stride_cut``, ``leg_lateral_m`` across a recent stride if it walked in the
+        last ``stride_memory_s``); and, when one leg at
         ``step`` measured it, within ``spawn_step_m`` of that leg (the turn's first step)."""
         cfg = self._cfg
         pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -631,6 +678,11 @@ class FusionTracker:
         speed = float(np.hypot(*v))
         if speed < cfg.walking_speed_mps:
             out = np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
+            stride = self._recent_stride() if cfg.still_stride_cut and self._walked_ns is not \
+                None and self._stamp_ns - self._walked_ns <= round(cfg.stride_memory_s * 1e9) \
+                else None
+            if stride is not None:  # slowed in the filter, its legs still part along its way
+                out &= np.abs(rel[:, 0] * stride[1] - rel[:, 1] * stride[0]) <= cfg.leg_lateral_m
         else:
             axes = [(v / speed, cfg.leg_lateral_m)]
             stride = self._recent_stride()
