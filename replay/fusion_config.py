@@ -29,10 +29,14 @@ closed-loop runs with physical values, then measured on seeds 1 and 3
 track measured once is dropped at its first miss) was set from a false positive of seed 1 and
 measured on seeds 0, 1 and 3. ``track_catch_up`` (a track that missed takes a free leg near its
 prediction before a new track starts there) was set from seed 1's passers-by and measured on
-seeds 0, 3 and 4. ``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is
-the target's; a track that never walked takes none of its legs) were set from the 22 m corner
-of open-loop protocol runs (seeds 28, 30 and 49) with physical values (a stride; a door
-frame's return), then measured on the hard suite's seeds 0, 1 and 3 and the whole protocol.
+seeds 0, 3 and 4. ``cross_leg_mps`` and ``cross_leg_ratio`` (a foot moving across the
+target's way is a crosser's) and ``still_stride_cut`` were set from look-alike crossings of
+seeds 0, 4, 5, 6 and 7 with physical values (a swinging foot's speed; a heading 30 deg off)
+and measured on seeds 0-8 (8 never looked at). ``spawn_step_m`` and ``stood_leash_m`` (a
+turn's first step is the target's; a track that never walked takes none of its legs) were
+set from the 22 m corner of open-loop protocol runs (seeds 28, 30 and 49) with physical
+values (a stride; a door frame's return), then measured on the hard suite's seeds 0, 1 and 3
+and the whole protocol.
 ``reacquire_on_fixed`` and ``reacquire_static_scans`` (no occlusion ends where something that
 is no leg stood) were set from the open-loop false positives left after those (0.9 m/s seeds 2
 and 9: a wall end in view for 4 scans before the one that called it a leg; 0.5 m/s seed 41),
