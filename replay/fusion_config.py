@@ -29,25 +29,25 @@ closed-loop runs with physical values, then measured on seeds 1 and 3
 track measured once is dropped at its first miss) was set from a false positive of seed 1 and
 measured on seeds 0, 1 and 3. ``track_catch_up`` (a track that missed takes a free leg near its
 prediction before a new track starts there) was set from seed 1's passers-by and measured on
-seeds 0, 3 and 4. ``cross_leg_mps`` and ``cross_leg_ratio`` (a foot moving across the
-target's way is a crosser's) and ``still_stride_cut`` were set from look-alike crossings of
-seeds 0, 4, 5, 6 and 7 with physical values (a swinging foot's speed; a heading 30 deg off)
-and measured on seeds 0-8 (8 never looked at). ``spawn_step_m`` and ``stood_leash_m`` (a
-turn's first step is the target's; a track that never walked takes none of its legs) were
-set from the 22 m corner of open-loop protocol runs (seeds 28, 30 and 49) with physical
-values (a stride; a door frame's return), then measured on the hard suite's seeds 0, 1 and 3
-and the whole protocol.
-``reacquire_on_fixed`` and ``reacquire_static_scans`` (no occlusion ends where something that
-is no leg stood) were set from the open-loop false positives left after those (0.9 m/s seeds 2
-and 9: a wall end in view for 4 scans before the one that called it a leg; 0.5 m/s seed 41),
-then measured the same way. ``reacquire_other_leg`` (nor on another person's other leg, when
-false) comes from synthetic look-alikes beside a hidden target (tests/test_fusion_legs.py);
-measured on the hard suite's seeds 0, 1 and 3 and 51 protocol runs, it is left allowed
-(``benchmarks/fusion_sweep/hard_suite.md``).
-"""
+seeds 0, 3 and 4. ``still_stride_cut``, and ``cross_leg_mps`` and ``cross_leg_ratio`` (a
+foot moving across the target's way is a crosser's; off by default), were set from look-alike
+crossings of seeds 0, 4, 5, 6 and 7 with physical values (a swinging foot's speed; a heading
+30 deg off), then measured on seeds 0-8 (8 never looked at) and the open-loop protocol.
+``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is the target's; a track that never
+walked takes none of its legs) were set from the 22 m corner of open-loop protocol runs (seeds
+28, 30 and 49) with physical values (a stride; a door frame's return), then measured on the hard
+suite's seeds 0, 1 and 3 and the whole protocol. ``reacquire_on_fixed`` and
+``reacquire_static_scans`` (no occlusion ends where something that is no leg stood) were set
+from the open-loop false positives left after those (0.9 m/s seeds 2 and 9: a wall end in view
+for 4 scans before the one that called it a leg; 0.5 m/s seed 41), then measured the same way.
+``reacquire_other_leg`` (nor on another person's other leg, when false) comes from synthetic
+look-alikes beside a hidden target (tests/test_fusion_legs.py); measured on the hard suite's
+seeds 0, 1 and 3 and 51 protocol runs, it is left allowed
+(``benchmarks/fusion_sweep/hard_suite.md``). """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from replay.config import (
@@ -289,8 +289,11 @@ class FusionConfig:
     #: target's way (its heading; standing, its recent stride) faster than this (m/s) since
     #: the nearest detection of the scan before (within ``leg_merge_m`` / 2) is not the
     #: target's: a crosser's swinging foot moves 2-3 m/s across it, the target's own feet
-    #: along it (inf: no such rule).
-    cross_leg_mps: float = 1.5
+    #: along it (inf, the default: no such rule). 1.5 mended look-alike crossings of the
+    #: hard suite, but on the paper route it refused the target's own turning foot at a
+    #: corner, where a track on its other leg counts as someone near (open loop: one false
+    #: positive and three runs lost at the 32 m corner in 200).
+    cross_leg_mps: float = math.inf
     #: ... and at least this many times more across it than along it (a filter's heading
     #: 30 deg off makes a step along the way as much across it as along).
     cross_leg_ratio: float = 2.0

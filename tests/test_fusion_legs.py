@@ -603,12 +603,14 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
     """A look-alike crossing 0.4 m behind the target hides its legs; its swinging foot, moving
     2.8 m/s across the target's way, lands right behind it, and the target took it for its
     own leg (a false positive). While someone is near, a detection that moved across the
-    target's way faster than ``cross_leg_mps`` since the scan before is another person's."""
+    target's way faster than ``cross_leg_mps`` since the scan before is another person's. Off
+    by default (at the paper route's corners it refused the target's own turning foot)."""
     def crossing(*overrides: str, near: bool = True, vel: tuple[float, float] = (0.7, 0.0),
                  stride: tuple[float, float] | None = None,
                  dets: list[list[float]] | None = None) -> list[bool]:
         t = create("fusion")
-        t.reset(rig, apply_overrides(ReplayConfig(), list(overrides)).tracker("fusion"))
+        on = ["fusion.cross_leg_mps=1.5", *overrides]
+        t.reset(rig, apply_overrides(ReplayConfig(), on).tracker("fusion"))
         assert isinstance(t, FusionTracker)
         t._stamp_ns = 100_000_000
         t._target = CvState(np.array([6.2, 0.0, *vel]), np.eye(4) * 0.01)
@@ -626,7 +628,8 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
 
     assert crossing() == [True, False, False, False]  # walking along +x
     assert crossing(near=False) == [False] * 4  # alone, nothing to tell it from
-    assert crossing("fusion.cross_leg_mps=inf") == [False] * 4
+    assert crossing("fusion.cross_leg_mps=inf") == [False] * 4  # the default
+    assert FusionConfig().cross_leg_mps == float("inf")
     assert crossing("fusion.cross_leg_mps=3.0") == [False] * 4  # 2.8 m/s is under it
     # walking along +y, the swinging foot moves along its way, and the target's leg across
     assert crossing(vel=(0.0, 0.7)) == [False, False, True, False]
