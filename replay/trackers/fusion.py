@@ -82,6 +82,7 @@ from replay.trackers.people import (
     Detections,
     Prior,
     Track,
+    across,
     assign,
     leg_clusters,
     nearest,
@@ -627,14 +628,11 @@ class FusionTracker:
         h = self._way()
         if dt <= 0 or len(prev) == 0 or h is None or self._isolated():
             return out
-        d = np.hypot(*(dets[:, None, :] - prev[None, :, :]).transpose(2, 0, 1))
-        k = np.argmin(d, axis=1)
-        follows = d[np.arange(len(dets)), k] <= cfg.leg_merge_m / 2
-        move = dets - prev[k]
-        across = np.abs(move[:, 0] * h[1] - move[:, 1] * h[0])
-        along = np.abs(move @ h)
-        return np.asarray(follows & (across > cfg.cross_leg_mps * dt) &
-                          (across > cfg.cross_leg_ratio * along))
+        k = nearest(dets, prev, cfg.leg_merge_m / 2)
+        move = dets - prev[k]  # k = -1 (none near) is masked below
+        lat, along = across(move, h), np.abs(move @ h)
+        return np.asarray((k >= 0) & (lat > cfg.cross_leg_mps * dt) &
+                          (lat > cfg.cross_leg_ratio * along))
 
     def _way(self) -> FloatArray | None:
         """The line the target walks along (world frame, unit): its heading while it walks
@@ -678,11 +676,10 @@ class FusionTracker:
         speed = float(np.hypot(*v))
         if speed < cfg.walking_speed_mps:
             out = np.asarray(np.hypot(*rel.T) <= cfg.spawn_still_m)
-            stride = self._recent_stride() if cfg.still_stride_cut and self._walked_ns is not \
-                None and self._stamp_ns - self._walked_ns <= round(cfg.stride_memory_s * 1e9) \
+            stride = self._recent_stride() if cfg.still_stride_cut and self._walked_lately() \
                 else None
             if stride is not None:  # slowed in the filter, its legs still part along its way
-                out &= np.abs(rel[:, 0] * stride[1] - rel[:, 1] * stride[0]) <= cfg.leg_lateral_m
+                out &= across(rel, stride) <= cfg.leg_lateral_m
         else:
             axes = [(v / speed, cfg.leg_lateral_m)]
             stride = self._recent_stride()
@@ -691,11 +688,15 @@ class FusionTracker:
             out = np.zeros(len(rel), dtype=bool)
             for h, lateral in axes:
                 along = np.abs(rel @ h)
-                across = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
-                out |= (along <= cfg.spawn_clear_m) & (across <= lateral)
+                out |= (along <= cfg.spawn_clear_m) & (across(rel, h) <= lateral)
         if step is not None and cfg.spawn_step_m > 0:
             out |= np.hypot(*(pts - step).T) <= cfg.spawn_step_m
         return out
+
+    def _walked_lately(self) -> bool:
+        """Whether the target walked (``walking_speed_mps``) in the last ``stride_memory_s``."""
+        return self._walked_ns is not None and \
+            self._stamp_ns - self._walked_ns <= round(self._cfg.stride_memory_s * 1e9)
 
     def _catch_up(self, tracks: list[Track], dets: FloatArray, free: list[int],
                   stamp_ns: int) -> list[int]:

@@ -77,6 +77,12 @@ def assign(states: list[CvState], dets: FloatArray, meas_std_m: float,
     return {int(r): int(c) for r, c in zip(rows, cols, strict=True) if cost[r, c] < FORBIDDEN}
 
 
+def across(v: FloatArray, h: FloatArray) -> FloatArray:
+    """How far each 2-vector of ``v`` reaches across the unit direction ``h``: |v x h| (the two
+    broadcast over their leading axes)."""
+    return np.asarray(np.abs(v[..., 0] * h[..., 1] - v[..., 1] * h[..., 0]), dtype=np.float64)
+
+
 def nearest(points: npt.ArrayLike, dets: FloatArray, radius_m: float) -> npt.NDArray[np.int64]:
     """For each (N, 2) point, the index of the nearest detection within ``radius_m``, else -1."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -138,8 +144,8 @@ def _claim(cents: FloatArray, sizes: FloatArray, free: npt.NDArray[np.bool_], ii
     if heading is not None and len(ii):
         sep = cents[ii] - cents[jj]
         h = np.asarray(heading, dtype=np.float64).reshape(-1, 2)
-        across = np.abs(sep[:, None, 0] * h[None, :, 1] - sep[:, None, 1] * h[None, :, 0])
-        keep = (across <= np.broadcast_to(lateral_m, len(h))[None, :]).any(axis=1)
+        lat = across(sep[:, None, :], h[None, :, :])
+        keep = (lat <= np.broadcast_to(lateral_m, len(h))[None, :]).any(axis=1)
         ii, jj = ii[keep], jj[keep]
     both = free[ii] & free[jj]
     ii, jj = ii[both], jj[both]
@@ -218,7 +224,7 @@ def pair_clusters(cents: FloatArray, sizes: FloatArray, leg: npt.NDArray[np.bool
         mid = (cents[near_i] + cents[near_j]) / 2.0
         ray = mid / np.maximum(np.hypot(*mid.T), 1e-9)[:, None]
         sep = cents[near_i] - cents[near_j]
-        keep = np.abs(sep[:, 0] * ray[:, 1] - sep[:, 1] * ray[:, 0]) <= radial_lateral_m
+        keep = across(sep, ray) <= radial_lateral_m
         near_i, near_j = near_i[keep], near_j[keep]
     mate = np.full(n, -1)
     for k in np.argsort(d[near_i, near_j], kind="stable"):  # nearest pairs first, each leg once
