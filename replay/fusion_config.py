@@ -297,6 +297,11 @@ class FusionConfig:
     #: ... and at least this many times more across it than along it (a filter's heading
     #: 30 deg off makes a step along the way as much across it as along).
     cross_leg_ratio: float = 2.0
+    #: ... and not from a detection that may have been the target's foot at the scan before
+    #: (it measured the target or was associated with it, or a track born on the target's
+    #: legs had it): that is its own leg swinging, and a turn's step moves across the heading
+    #: the filter still has.
+    cross_own_leg: bool = True
 
     # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)
     #: Use it: when the target's first detection is a leg, only leg clusters measure the target,

@@ -603,11 +603,13 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
     """A look-alike crossing 0.4 m behind the target hides its legs; its swinging foot, moving
     2.8 m/s across the target's way, lands right behind it, and the target took it for its
     own leg (a false positive). While someone is near, a detection that moved across the
-    target's way faster than ``cross_leg_mps`` since the scan before is another person's. Off
-    by default (at the paper route's corners it refused the target's own turning foot)."""
+    target's way faster than ``cross_leg_mps`` since the scan before is another person's,
+    unless it continues a detection that may have been the target's own foot (a turn's step
+    moves across the heading the filter still has)."""
     def crossing(*overrides: str, near: bool = True, vel: tuple[float, float] = (0.7, 0.0),
                  stride: tuple[float, float] | None = None,
-                 dets: list[list[float]] | None = None) -> list[bool]:
+                 dets: list[list[float]] | None = None,
+                 feet: tuple[bool, ...] = (False,) * 4, seen_ns: int = 0) -> list[bool]:
         t = create("fusion")
         on = ["fusion.cross_leg_mps=1.5", *overrides]
         t.reset(rig, apply_overrides(ReplayConfig(), on).tracker("fusion"))
@@ -620,7 +622,9 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
             t._others = [Track(1, CvState.start((5.9, -0.45), 0.12, 0.8), 100_000_000,
                                origin=(5.9, -0.5), born_ns=0, hits=5)]
         # the scan before (0.1 s): the target's own leg, the crosser's two feet, a leg beside
-        t._prev = (0, np.array([[6.24, 0.04], [5.75, -0.22], [5.96, -0.53], [6.3, -0.5]]))
+        t._prev = (0, np.array([[6.24, 0.04], [5.75, -0.22], [5.96, -0.53], [6.3, -0.5]]),
+                   np.array(feet))
+        t._last_seen_ns = seen_ns  # the target measured at the scan before
         # now: the crosser's swinging foot 0.28 m across (2.8 m/s); its planted foot; the
         # target's leg 0.21 m along; the leg beside 0.1 m across (1 m/s, under 1.5 m/s)
         now = [[5.76, 0.06], [5.96, -0.52], [6.45, 0.06], [6.3, -0.6]] if dets is None else dets
@@ -641,3 +645,30 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
     off = (0.7 * np.cos(np.radians(30)), 0.7 * np.sin(np.radians(30)))
     assert crossing(vel=off, dets=[[6.58, 0.04]]) == [False]
     assert crossing(vel=(0.0, 0.7), dets=[[6.58, 0.04]]) == [True]
+    # a turn: the target's leg of the scan before swings across its old heading; its own
+    # foot, unless ``cross_own_leg`` is off
+    mine = (True, False, False, False)
+    assert crossing(vel=(0.0, 0.7), feet=mine) == [False] * 4
+    assert crossing("fusion.cross_own_leg=false", vel=(0.0, 0.7), feet=mine) == \
+        [False, False, True, False]
+    assert crossing(feet=mine) == [True, False, False, False]  # the crosser's is still theirs
+    # the target unseen at the scan before: its heading is the prediction's, no way to judge
+    assert crossing(seen_ns=-100_000_000) == [False] * 4
+    assert crossing("fusion.cross_own_leg=false", seen_ns=-100_000_000) == \
+        [True, False, False, False]
+
+
+def test_which_detections_may_be_the_target_s_feet_by_hand(rig: Rig) -> None:
+    """For the next scan's crossing test: what the target measured or was associated with,
+    and what a track born on its legs (nearer than ``leg_merge_m``, 0.70 m) has; not what a
+    track born farther has, nor a free detection."""
+    t = create("fusion")
+    t.reset(rig, ReplayConfig().tracker("fusion"))
+    assert isinstance(t, FusionTracker)
+    t._others = [Track(i, CvState.start((0.0, 0.0), 0.12, 0.8), 0, origin=(0.0, 0.0),
+                       born_ns=0, born_from_target_m=m) for i, m in ((1, 0.59), (2, 0.71))]
+    # detections: associated with the target, track 1 (born 0.59 m away), track 2 (0.71 m),
+    # free, free but the target's measurement (a pair's other leg)
+    owner = np.array([0, 1, 2, -1, -1])
+    assert t._targets_feet(owner, {4}).tolist() == [True, True, False, False, True]
+    assert t._targets_feet(np.zeros(0, dtype=np.int64), set()).tolist() == []

@@ -198,8 +198,9 @@ class FusionTracker:
         self._recent: deque[tuple[int, tuple[FloatArray, npt.NDArray[np.bool_]]]] = deque()
         self._cents: tuple[FloatArray, npt.NDArray[np.bool_]] = (
             np.zeros((0, 2)), np.zeros(0, dtype=bool))
-        #: (stamp, world-frame detections) of the last scan, for ``_crossing``
-        self._prev: tuple[int, FloatArray] | None = None
+        #: (stamp, world-frame detections, which may be the target's feet: ``_targets_feet``)
+        #: of the last scan, for ``_crossing``
+        self._prev: tuple[int, FloatArray, npt.NDArray[np.bool_]] | None = None
 
     # ------------------------------------------------------------------ frames
 
@@ -527,6 +528,7 @@ class FusionTracker:
         cfg = self._cfg
         here = self._target.position
         v_here = self._target.velocity
+        feet = self._targets_feet(owner, used)
         out = []
         for i, t in enumerate(self._others, start=1):
             j = pairs.get(i)
@@ -545,8 +547,18 @@ class FusionTracker:
         for j in self._catch_up(out, dets, free, stamp_ns):
             out.append(self._new_track(dets[j], stamp_ns))
         self._others = out
-        self._prev = (stamp_ns, dets.copy())
+        self._prev = (stamp_ns, dets.copy(), feet)
         self._remember(stamp_ns)
+
+    def _targets_feet(self, owner: IntArray, used: Any) -> npt.NDArray[np.bool_]:
+        """Per detection, whether it may be one of the target's feet (for ``_crossing`` at the
+        next scan): the target measured it or was associated with it, or a track born on the
+        target's legs (nearer than ``leg_merge_m``: a turn's step) has it."""
+        near_born = np.array([False] + [t.born_from_target_m <= self._cfg.leg_merge_m
+                                        for t in self._others])
+        out = (owner == 0) | np.asarray(near_born[np.maximum(owner, 0)] & (owner > 0))
+        out[list(used)] = True
+        return np.asarray(out)
 
     def _remember(self, stamp_ns: int) -> None:
         """Keep this scan's clusters (``_cents``) and those of the ``static_memory_s`` before
@@ -623,15 +635,17 @@ class FusionTracker:
         out = np.zeros(len(dets), dtype=bool)
         if not math.isfinite(cfg.cross_leg_mps) or self._prev is None or len(dets) == 0:
             return out
-        t0, prev = self._prev
+        t0, prev, feet = self._prev
         dt = (stamp_ns - t0) / 1e9
         h = self._way()
-        if dt <= 0 or len(prev) == 0 or h is None or self._isolated():
+        if dt <= 0 or len(prev) == 0 or h is None or self._isolated() or \
+                (cfg.cross_own_leg and self._last_seen_ns != t0):
             return out
         k = nearest(dets, prev, cfg.leg_merge_m / 2)
         move = dets - prev[k]  # k = -1 (none near) is masked below
         lat, along = across(move, h), np.abs(move @ h)
-        return np.asarray((k >= 0) & (lat > cfg.cross_leg_mps * dt) &
+        theirs = (k >= 0) & ~(feet[k] & cfg.cross_own_leg)
+        return np.asarray(theirs & (lat > cfg.cross_leg_mps * dt) &
                           (lat > cfg.cross_leg_ratio * along))
 
     def _way(self) -> FloatArray | None:
