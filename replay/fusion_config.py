@@ -30,9 +30,12 @@ track measured once is dropped at its first miss) was set from a false positive 
 measured on seeds 0, 1 and 3. ``track_catch_up`` (a track that missed takes a free leg near its
 prediction before a new track starts there) was set from seed 1's passers-by and measured on
 seeds 0, 3 and 4. ``still_stride_cut``, and ``cross_leg_mps`` and ``cross_leg_ratio`` (a
-foot moving across the target's way is a crosser's; off by default), were set from look-alike
+foot moving across the target's way is a crosser's), were set from look-alike
 crossings of seeds 0, 4, 5, 6 and 7 with physical values (a swinging foot's speed; a heading
-30 deg off), then measured on seeds 0-8 (8 never looked at) and the open-loop protocol.
+30 deg off), then measured on seeds 0-8 (8 never looked at) and the open-loop protocol;
+``cross_own_leg`` (but not the target's own turning foot) from the four open-loop runs the
+crossing rule broke at the paper route's corners, then measured on hard-suite seeds 0-8, seed 9
+(new) and the whole open-loop protocol.
 ``spawn_step_m`` and ``stood_leash_m`` (a turn's first step is the target's; a track that never
 walked takes none of its legs) were set from the 22 m corner of open-loop protocol runs (seeds
 28, 30 and 49) with physical values (a stride; a door frame's return), then measured on the hard
@@ -47,7 +50,6 @@ seeds 0, 1 and 3 and 51 protocol runs, it is left allowed
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from replay.config import (
@@ -289,18 +291,18 @@ class FusionConfig:
     #: target's way (its heading; standing, its recent stride) faster than this (m/s) since
     #: the nearest detection of the scan before (within ``leg_merge_m`` / 2) is not the
     #: target's: a crosser's swinging foot moves 2-3 m/s across it, the target's own feet
-    #: along it (inf, the default: no such rule). 1.5 mended look-alike crossings of the
-    #: hard suite, but on the paper route it refused the target's own turning foot at a
-    #: corner, where a track on its other leg counts as someone near (open loop: one false
-    #: positive and three runs lost at the 32 m corner in 200).
-    cross_leg_mps: float = math.inf
+    #: along it (inf: no such rule).
+    cross_leg_mps: float = 1.5
     #: ... and at least this many times more across it than along it (a filter's heading
     #: 30 deg off makes a step along the way as much across it as along).
     cross_leg_ratio: float = 2.0
-    #: ... and not from a detection that may have been the target's foot at the scan before
-    #: (it measured the target or was associated with it, or a track born on the target's
-    #: legs had it): that is its own leg swinging, and a turn's step moves across the heading
-    #: the filter still has.
+    #: ... and only while the target was measured at the scan before, and not from a
+    #: detection that may have been its foot then (it measured the target or was associated
+    #: with it, or a track born on its legs had it): that is its own leg swinging, and a
+    #: turn's step moves across the heading the filter still has (false: any detection; on
+    #: the paper route that refused the target's own turning foot at the 32 m corner, where
+    #: a track on its other leg counts as someone near: open loop, one false positive and
+    #: three runs lost in 200).
     cross_own_leg: bool = True
 
     # --- the leg classifier (the ``legs`` tracker's random forest, the shipped model)

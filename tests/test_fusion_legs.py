@@ -632,8 +632,9 @@ def test_a_foot_that_moved_across_the_target_s_way_is_not_its_own_by_hand(rig: R
 
     assert crossing() == [True, False, False, False]  # walking along +x
     assert crossing(near=False) == [False] * 4  # alone, nothing to tell it from
-    assert crossing("fusion.cross_leg_mps=inf") == [False] * 4  # the default
-    assert FusionConfig().cross_leg_mps == float("inf")
+    assert crossing("fusion.cross_leg_mps=inf") == [False] * 4  # no such rule
+    assert FusionConfig().cross_leg_mps == 1.5
+    assert FusionConfig().cross_own_leg
     assert crossing("fusion.cross_leg_mps=3.0") == [False] * 4  # 2.8 m/s is under it
     # walking along +y, the swinging foot moves along its way, and the target's leg across
     assert crossing(vel=(0.0, 0.7)) == [False, False, True, False]
