@@ -630,7 +630,9 @@ class FusionTracker:
         near (``_isolated``) and the way is known (``_way``). A crosser's swinging foot passes
         behind or before the target 2-3 m/s across its way, where the target's own feet move
         along it (beside someone, the filter's heading may be 30 deg off, and a 0.25 m step
-        along the way then moves as much across it)."""
+        along the way then moves as much across it). With ``cross_own_leg``, none while the
+        target was unseen at the last scan, and none from a detection that may have been its
+        foot there (``_targets_feet``): at a corner its turning foot moves across the old way."""
         cfg = self._cfg
         out = np.zeros(len(dets), dtype=bool)
         if not math.isfinite(cfg.cross_leg_mps) or self._prev is None or len(dets) == 0:
