@@ -553,12 +553,17 @@ class FusionTracker:
     def _targets_feet(self, owner: IntArray, used: Any) -> npt.NDArray[np.bool_]:
         """Per detection, whether it may be one of the target's feet (for ``_crossing`` at the
         next scan): the target measured it or was associated with it, or a track born on the
-        target's legs (nearer than ``leg_merge_m``: a turn's step) has it."""
-        near_born = np.array([False] + [t.born_from_target_m <= self._cfg.leg_merge_m
-                                        for t in self._others])
-        out = (owner == 0) | np.asarray(near_born[np.maximum(owner, 0)] & (owner > 0))
+        target's legs (``_born_on_target``) has it."""
+        # indexed by owner + 1: no one (-1), the target (0), then each other track
+        mine = np.array([False, True] + [self._born_on_target(t) for t in self._others])
+        out = mine[owner + 1]
         out[list(used)] = True
-        return np.asarray(out)
+        return out
+
+    def _born_on_target(self, t: Track) -> bool:
+        """Whether track ``t`` started nearer the target than ``leg_merge_m``: it may be on
+        its own leg (a turn's step a little longer than ``spawn_step_m``)."""
+        return t.born_from_target_m <= self._cfg.leg_merge_m
 
     def _remember(self, stamp_ns: int) -> None:
         """Keep this scan's clusters (``_cents``) and those of the ``static_memory_s`` before
@@ -614,7 +619,7 @@ class FusionTracker:
         out = np.zeros(len(dets) + 1, dtype=bool)
         people = [self._others[i - 1] for i in np.unique(owner[owner > 0])]
         people = [t for t in people if t.born_ns < self._last_seen_ns and not self._stood(t)
-                  and t.born_from_target_m > cfg.leg_merge_m]
+                  and not self._born_on_target(t)]
         if len(dets) == 0 or not people:
             return out
         tracks = np.array([t.state.position for t in people])
